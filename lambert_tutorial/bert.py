@@ -1,0 +1,107 @@
+"""BERT from its parts: embeddings, multi-head self-attention (weights on request), encoder, MLM head."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from lambert_tutorial.config import BertConfig
+from lambert_tutorial.tokenizer import TokenBatch
+
+
+class Embeddings(nn.Module):
+    """Token + position + segment embeddings, summed, then LayerNorm (paper sec. 3.2.1)."""
+
+    def __init__(self, cfg: BertConfig, vocab_size: int, max_len: int):
+        super().__init__()
+        self.token = nn.Embedding(vocab_size, cfg.d_model)
+        self.position = nn.Embedding(max_len, cfg.d_model)
+        self.segment = nn.Embedding(2, cfg.d_model)
+        self.norm = nn.LayerNorm(cfg.d_model)
+        self.dropout = nn.Dropout(cfg.dropout)
+
+    def forward(self, tokens: TokenBatch) -> torch.Tensor:
+        x = self.token(tokens.input_ids) + self.position(tokens.position_ids) + self.segment(tokens.segment_ids)
+        return self.dropout(self.norm(x))  # (B, L, d)
+
+
+class MultiHeadSelfAttention(nn.Module):
+    """softmax(QK^T / sqrt(d_head)) V per head, [PAD] keys masked out; one fused projection for Q, K, V."""
+
+    def __init__(self, cfg: BertConfig):
+        super().__init__()
+        if cfg.d_model % cfg.n_heads:
+            raise ValueError(f"d_model={cfg.d_model} is not divisible by n_heads={cfg.n_heads}")
+        self.n_heads = cfg.n_heads
+        self.qkv = nn.Linear(cfg.d_model, 3 * cfg.d_model)
+        self.out = nn.Linear(cfg.d_model, cfg.d_model)
+        self.dropout = cfg.dropout
+
+    def forward(self, x: torch.Tensor, pad_mask: torch.Tensor, need_weights: bool = False):
+        """x (B, L, d), pad_mask (B, L) True at [PAD] -> (output (B, L, d), weights (B, heads, L, L) or None)."""
+        b, length, d = x.shape
+        q, k, v = self.qkv(x).view(b, length, 3, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
+        # q, k, v: (B, heads, L, d_head)
+        keep = ~pad_mask[:, None, None, :]  # (B, 1, 1, L): which keys may be attended
+        dropout = self.dropout if self.training else 0.0
+        if need_weights:
+            scores = q @ k.transpose(-2, -1) / math.sqrt(q.shape[-1])  # (B, heads, L, L)
+            weights = scores.masked_fill(~keep, float("-inf")).softmax(dim=-1)
+            context = F.dropout(weights, dropout, self.training) @ v
+        else:  # fused kernel; same result, no (L, L) weights kept
+            weights = None
+            context = F.scaled_dot_product_attention(q, k, v, attn_mask=keep, dropout_p=dropout)
+        context = context.transpose(1, 2).reshape(b, length, d)  # (B, L, d)
+        return self.out(context), weights
+
+
+class EncoderLayer(nn.Module):
+    """Post-LayerNorm transformer block as in BERT: x = LN(x + Attn(x)); x = LN(x + FFN(x))."""
+
+    def __init__(self, cfg: BertConfig):
+        super().__init__()
+        self.attention = MultiHeadSelfAttention(cfg)
+        self.norm1 = nn.LayerNorm(cfg.d_model)
+        self.ffn = nn.Sequential(nn.Linear(cfg.d_model, cfg.d_ff), nn.GELU(), nn.Linear(cfg.d_ff, cfg.d_model))
+        self.norm2 = nn.LayerNorm(cfg.d_model)
+        self.dropout = nn.Dropout(cfg.dropout)
+
+    def forward(self, x: torch.Tensor, pad_mask: torch.Tensor, need_weights: bool = False):
+        attended, weights = self.attention(x, pad_mask, need_weights)
+        x = self.norm1(x + self.dropout(attended))
+        x = self.norm2(x + self.dropout(self.ffn(x)))
+        return x, weights
+
+
+class BertEncoder(nn.Module):
+    """Embeddings and `n_layers` blocks; returns the last hidden states and, on request, every layer's weights."""
+
+    def __init__(self, cfg: BertConfig, vocab_size: int, max_len: int):
+        super().__init__()
+        self.embeddings = Embeddings(cfg, vocab_size, max_len)
+        self.layers = nn.ModuleList(EncoderLayer(cfg) for _ in range(cfg.n_layers))
+
+    def forward(self, tokens: TokenBatch, need_weights: bool = False):
+        """-> (hidden (B, L, d), list of n_layers weights (B, heads, L, L), empty unless need_weights)."""
+        x = self.embeddings(tokens)
+        attentions = []
+        for layer in self.layers:
+            x, weights = layer(x, tokens.pad_mask, need_weights)
+            if need_weights:
+                attentions.append(weights)
+        return x, attentions
+
+
+class MLMHead(nn.Module):
+    """BERT's prediction head: dense + GELU + LayerNorm, then logits over the whole vocabulary."""
+
+    def __init__(self, cfg: BertConfig, vocab_size: int):
+        super().__init__()
+        self.transform = nn.Sequential(nn.Linear(cfg.d_model, cfg.d_model), nn.GELU(), nn.LayerNorm(cfg.d_model))
+        self.decoder = nn.Linear(cfg.d_model, vocab_size)
+
+    def forward(self, hidden: torch.Tensor) -> torch.Tensor:
+        return self.decoder(self.transform(hidden))  # (B, L, vocab)

@@ -1,0 +1,259 @@
+"""Run directories: CSV training log, atomic checkpoints, RNG state and config.json."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import pickle
+import random
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+import torch
+
+CONFIG_NAME = "config.json"
+# Substrings of torch's weights_only refusals (as opposed to plain corruption).
+_UNSAFE_MARKERS = ("GLOBAL", "Can only create new object", "reduce for unrecognized")
+_DAMAGED = ("checkpoint {} is damaged (truncated or corrupt); delete it to restart the run "
+            "from scratch, or restore a backup copy")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file that exists but cannot be loaded safely."""
+
+
+def _atomic_write(path: Path, write: Callable[[Any], None]) -> None:
+    """Write via a same-directory temp file + fsync + os.replace; never leave a partial file."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+class RunLog:
+    """Append-only CSV log of training updates that survives kills and resumes."""
+
+    def __init__(self, path: Path, columns: Sequence[str]) -> None:
+        """Open (or create) the log at `path`; an existing file must have exactly `columns`."""
+        self.path = Path(path)
+        self.columns = list(columns)
+        if "update" not in self.columns:
+            raise ValueError(f"RunLog columns must include 'update'; got {self.columns}")
+        if len(set(self.columns)) != len(self.columns):
+            raise ValueError(f"RunLog columns contain duplicates: {self.columns}")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        header = self._read_header()
+        if header is None:
+            self._write_rows([])
+        elif header != self.columns:
+            raise ValueError(
+                f"{self.path} has header {header} but this run logs {self.columns}; "
+                "use a new run directory or the matching columns"
+            )
+
+    def _read_header(self) -> list[str] | None:
+        """Header of the existing file, or None when the file is missing or empty."""
+        if not self.path.exists() or self.path.stat().st_size == 0:
+            return None
+        with open(self.path, newline="", encoding="utf-8") as f:
+            return next(csv.reader(f), None)
+
+    def _complete_text(self) -> str:
+        """File contents without a torn last line (one with no trailing newline)."""
+        text = self.path.read_text(encoding="utf-8") if self.path.exists() else ""
+        return text if text.endswith("\n") else text[: text.rfind("\n") + 1]
+
+    def append(self, row: Mapping[str, float | int | str]) -> None:
+        """Write one row (missing columns empty) and flush it to the OS."""
+        unknown = [k for k in row if k not in self.columns]
+        if unknown:
+            raise ValueError(f"unknown RunLog columns {unknown}; known columns are {self.columns}")
+        if "update" not in row:
+            raise ValueError("RunLog row needs an 'update' value (truncate() relies on it)")
+        # Reopen per row: closing flushes, so a kill loses at most the row being written.
+        with open(self.path, "a", newline="", encoding="utf-8") as f:
+            csv.DictWriter(f, self.columns, restval="").writerow(row)
+
+    def rows(self) -> list[dict[str, str]]:
+        """All complete rows as dicts of strings (a torn last line is ignored)."""
+        return list(csv.DictReader(io.StringIO(self._complete_text(), newline="")))
+
+    def truncate(self, after_update: int) -> None:
+        """Atomically keep only rows with update <= after_update (and drop a torn last line)."""
+        kept = []
+        for i, row in enumerate(self.rows(), start=2):
+            try:
+                update = float(row["update"])
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"{self.path} line {i}: 'update' is {row['update']!r}, not a number; "
+                    "fix or remove that line"
+                ) from None
+            if update <= after_update:
+                kept.append(row)
+        self._write_rows(kept)
+
+    def _write_rows(self, rows: list[dict[str, str]]) -> None:
+        """Atomically replace the file with the header plus `rows`."""
+        buf = io.StringIO(newline="")
+        writer = csv.DictWriter(buf, self.columns, restval="", extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+        _atomic_write(self.path, lambda f: f.write(buf.getvalue().encode("utf-8")))
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    """torch.save `state` atomically: a kill leaves the old or the new file, never a partial one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_write(path, lambda f: torch.save(state, f))
+
+
+def load_checkpoint(path: Path) -> dict:
+    """Load a checkpoint with weights_only=True onto the CPU, with clear errors."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except PermissionError:
+        raise
+    except pickle.UnpicklingError as e:
+        if any(m in str(e) for m in _UNSAFE_MARKERS):
+            raise CheckpointError(
+                f"checkpoint {path} holds objects other than tensors and plain containers; "
+                "it is refused for safety (re-save it with only tensors, numbers, strings, "
+                "lists and dicts)"
+            ) from e
+        raise CheckpointError(_DAMAGED.format(path)) from e
+    except Exception as e:  # truncation/corruption surfaces as many exception types
+        raise CheckpointError(_DAMAGED.format(path)) from e
+    if not isinstance(state, dict):
+        raise CheckpointError(f"checkpoint {path} holds a {type(state).__name__}, expected a dict")
+    return state
+
+
+def capture_rng() -> dict:
+    """Python, numpy-global, torch and CUDA RNG states as weights_only-loadable values."""
+    version, internal, gauss_next = random.getstate()
+    name, key, pos, has_gauss, cached = np.random.get_state(legacy=True)
+    state: dict[str, Any] = {
+        "python": {"version": version, "internal": list(internal), "gauss_next": gauss_next},
+        # uint32 key -> int64 tensor keeps every value and loads under weights_only.
+        "numpy": {"bit_generator": name, "key": torch.from_numpy(key.astype(np.int64)),
+                  "pos": int(pos), "has_gauss": int(has_gauss), "cached_gaussian": float(cached)},
+        "torch": torch.get_rng_state(),
+    }
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def restore_rng(state: dict) -> None:
+    """Restore RNG states saved by capture_rng (CUDA states only where devices exist)."""
+    missing = [k for k in ("python", "numpy", "torch") if k not in state]
+    if missing:
+        raise ValueError(f"RNG state lacks {missing} (has {sorted(state)}); was it made by capture_rng()?")
+    py = state["python"]
+    random.setstate((py["version"], tuple(py["internal"]), py["gauss_next"]))
+    npst = state["numpy"]
+    key = np.asarray(npst["key"]).astype(np.uint32)
+    np.random.set_state((npst["bit_generator"], key, npst["pos"], npst["has_gauss"],
+                         npst["cached_gaussian"]))
+    torch.set_rng_state(state["torch"])
+    if "cuda" in state and torch.cuda.is_available():
+        # A resume on fewer GPUs restores the devices that exist.
+        for i, s in enumerate(state["cuda"][: torch.cuda.device_count()]):
+            torch.cuda.set_rng_state(s, device=i)
+
+
+def _encode(value: Any) -> Any:
+    """Replace numpy arrays (e.g. MT19937 keys) with plain lists tagged by dtype."""
+    if isinstance(value, np.ndarray):
+        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype)}
+    if isinstance(value, dict):
+        return {k: _encode(v) for k, v in value.items()}
+    return value  # Python ints of any size survive weights_only loading unchanged
+
+
+def _decode(value: Any) -> Any:
+    """Inverse of _encode."""
+    if isinstance(value, dict) and "__ndarray__" in value:
+        return np.asarray(value["__ndarray__"], dtype=value["dtype"])
+    if isinstance(value, dict):
+        return {k: _decode(v) for k, v in value.items()}
+    return value
+
+
+def generator_state(g: np.random.Generator) -> dict:
+    """State of a numpy Generator as weights_only-loadable values."""
+    return _encode(g.bit_generator.state)
+
+
+def set_generator_state(g: np.random.Generator, state: dict) -> None:
+    """Restore a numpy Generator from generator_state output."""
+    have = g.bit_generator.state["bit_generator"]
+    if state.get("bit_generator") != have:
+        raise ValueError(
+            f"generator state is for {state.get('bit_generator')!r} but this generator uses {have!r}"
+        )
+    g.bit_generator.state = _decode(state)
+
+
+def write_config(run_dir: Path, config: dict) -> None:
+    """Write run_dir/config.json atomically with sorted keys and indent 2."""
+    path = Path(run_dir) / CONFIG_NAME
+    try:
+        text = json.dumps(config, sort_keys=True, indent=2) + "\n"
+    except (TypeError, ValueError) as e:
+        raise TypeError(f"config for {path} is not JSON-serialisable: {e}") from e
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+
+
+def read_config(run_dir: Path) -> dict:
+    """Read run_dir/config.json."""
+    path = Path(run_dir) / CONFIG_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f"no run config at {path}")
+    try:
+        config = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path} is not valid JSON ({e}); fix or delete it") from e
+    if not isinstance(config, dict):
+        raise ValueError(f"{path} holds a {type(config).__name__}, expected a JSON object")
+    return config
+
+
+def _as_json(value: Any) -> Any:
+    """Tuples become lists, as they do after a trip through config.json."""
+    return [_as_json(v) for v in value] if isinstance(value, (tuple, list)) else value
+
+
+def _flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested dicts to {'a.b': leaf}; an empty dict is itself a leaf."""
+    flat: dict[str, Any] = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = _as_json(value)
+    return flat
+
+
+def config_differences(saved: dict, wanted: dict) -> list[str]:
+    """Sorted dotted names of fields that differ or exist on one side only."""
+    a, b = _flatten(saved), _flatten(wanted)
+    missing = object()
+    return sorted(k for k in a.keys() | b.keys() if a.get(k, missing) != b.get(k, missing))

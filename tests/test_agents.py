@@ -1,0 +1,81 @@
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from lambert_tutorial.agents import VARIANTS, CnnGruAgent, LambertAgent, count_parameters, make_agent
+from lambert_tutorial.config import ModelConfig
+from lambert_tutorial.tokenizer import Tokenizer
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+@pytest.fixture(scope="module")
+def tokenizer():
+    return Tokenizer()
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_output_shapes(name, tokenizer, real_observations):
+    images, missions = real_observations
+    tokens = tokenizer.encode(images[:5], missions[:5])
+    agent = make_agent(ModelConfig(name=name), tokenizer)
+    out = agent(tokens, need_mlm=True, need_weights=True)
+    assert out.logits.shape == (5, 7) and out.value.shape == (5,)
+    if name == "cnn-gru":
+        assert out.mlm_logits is None and out.attentions is None
+    else:
+        assert out.mlm_logits.shape == (5, tokenizer.seq_len, tokenizer.vocab_size)
+        assert [a.shape for a in out.attentions] == [(5, 4, tokenizer.seq_len, tokenizer.seq_len)] * 3
+        plain = agent(tokens)  # the rollout path: no MLM logits, no weights, same policy
+        assert plain.mlm_logits is None and plain.attentions is None
+        torch.testing.assert_close(plain.logits, out.logits)
+
+
+def test_lambert_and_noml_are_the_same_network(tokenizer):
+    a = make_agent(ModelConfig(name="lambert"), tokenizer)
+    b = make_agent(ModelConfig(name="lambert-noml"), tokenizer)
+    assert type(a) is type(b) is LambertAgent
+    assert [(n, p.shape) for n, p in a.named_parameters()] == [(n, p.shape) for n, p in b.named_parameters()]
+    assert isinstance(make_agent(ModelConfig(name="cnn-gru"), tokenizer), CnnGruAgent)
+
+
+def test_unknown_model_is_named(tokenizer):
+    with pytest.raises(ValueError, match="unknown model 'bert'; choose from lambert, lambert-noml, cnn-gru"):
+        make_agent(ModelConfig(name="bert"), tokenizer)
+
+
+@pytest.mark.parametrize("name", ["lambert", "cnn-gru"])
+def test_policy_depends_on_the_mission(name, tokenizer, real_observations):
+    """Toy objective: the action to take is the index of the mission's color, whatever the image."""
+    torch.manual_seed(0)
+    images, missions = real_observations
+    images, missions = images[::500], missions[::500]  # 24 real observations from the three tasks
+    colors = ["red", "green", "blue", "purple", "yellow", "grey"]
+    targets = torch.tensor([colors.index(m.split()[-2]) for m in missions])
+    tokens = tokenizer.encode(images, missions)
+    agent = make_agent(ModelConfig(name=name), tokenizer)
+    optimizer = torch.optim.Adam(agent.parameters(), lr=1e-3)
+    for _ in range(200):
+        logits = agent(tokens).logits
+        if (logits.argmax(1) == targets).all():
+            break
+        optimizer.zero_grad()
+        F.cross_entropy(logits, targets).backward()
+        optimizer.step()
+    assert (logits.argmax(1) == targets).all()
+    # one image, two missions: two different actions
+    pair = tokenizer.encode(images[:1].repeat(2, axis=0), ["go to the red key", "go to the blue key"])
+    assert agent(pair).logits.argmax(1).tolist() == [0, 2]
+
+
+def test_readme_states_the_parameter_counts(tokenizer):
+    text = README.read_text()
+    for name in VARIANTS:
+        count = count_parameters(make_agent(ModelConfig(name=name), tokenizer))
+        row = re.search(rf"^\| `{re.escape(name)}` \| ([\d,]+) \|", text, re.M)
+        assert row, f"README has no parameter row for {name}"
+        assert int(row.group(1).replace(",", "")) == count, f"README count for {name} is stale: {count:,}"

@@ -1,0 +1,97 @@
+import numpy as np
+import pytest
+
+from lambert_tutorial.envs import (
+    FETCH, GOTO_DOOR, GOTO_OBJECT, MAX_MISSION_WORDS, MISSION_WORDS, VERB_PHRASES, EpisodeTracker, make_env,
+    make_vector_env, task_name, verb_phrase,
+)
+
+
+def test_multitask_vector_env_gives_equal_samples_of_each_task():
+    envs = make_vector_env([FETCH, GOTO_DOOR], n_envs=6)
+    obs, _ = envs.reset(seed=3)
+    seen = {FETCH: 0, GOTO_DOOR: 0}
+    for _ in range(50):
+        for i, mission in enumerate(obs["mission"]):
+            env_id = envs.env_ids[envs.task_of[i]]
+            # the sub-env really runs its task: GoToDoor missions name a door, Fetch missions never do
+            assert mission.endswith("door") == (env_id == GOTO_DOOR)
+            seen[env_id] += 1
+        obs, *_ = envs.step(np.random.default_rng(0).integers(0, 7, 6))
+    envs.close()
+    assert seen[FETCH] == seen[GOTO_DOOR] == 150
+
+
+def test_vector_env_rejects_a_split_that_is_not_equal():
+    with pytest.raises(ValueError, match="n_envs=5 must be a positive multiple of the number of tasks \\(2\\)"):
+        make_vector_env([FETCH, GOTO_DOOR], n_envs=5)
+
+
+def test_unknown_env_id_is_named():
+    with pytest.raises(ValueError, match="'MiniGrid-Nope-v0'"):
+        make_env("MiniGrid-Nope-v0")
+
+
+@pytest.mark.parametrize("mission, phrase", [
+    ("go to the red ball", "go to the"),
+    ("go to the green door", "go to the"),
+    ("get a blue key", "get a"),
+    ("go get a purple ball", "go get a"),
+    ("fetch a yellow key", "fetch a"),
+    ("go fetch a grey ball", "go fetch a"),
+    ("you must fetch a red key", "you must fetch a"),
+])
+def test_verb_phrase_of_every_mission_form(mission, phrase):
+    assert verb_phrase(mission) == phrase
+
+
+@pytest.mark.parametrize("mission", ["fetch the red key", "go to red ball", "you must fetch a red big key", ""])
+def test_verb_phrase_rejects_other_forms(mission):
+    with pytest.raises(ValueError, match="does not have the form"):
+        verb_phrase(mission)
+
+
+def test_real_missions_use_known_phrases_and_words(real_observations):
+    _, missions = real_observations
+    phrases = {verb_phrase(m) for m in missions}
+    assert phrases == set(VERB_PHRASES)  # 12,000 observations meet every phrase of the three tasks
+    words = {w for m in missions for w in m.split()}
+    assert words <= set(MISSION_WORDS)
+    assert max(len(m.split()) for m in missions) == MAX_MISSION_WORDS
+
+
+def test_same_seed_same_first_observations_and_different_seed_differs():
+    def first(seed):
+        envs = make_vector_env([GOTO_OBJECT], n_envs=4)
+        obs, _ = envs.reset(seed=seed)
+        envs.close()
+        return obs
+
+    a, b, c = first(7), first(7), first(8)
+    np.testing.assert_array_equal(a["image"], b["image"])
+    assert a["mission"] == b["mission"]
+    assert not (np.array_equal(a["image"], c["image"]) and a["mission"] == c["mission"])
+
+
+def test_sub_env_i_is_seeded_with_seed_plus_i():
+    envs = make_vector_env([GOTO_OBJECT], n_envs=3)
+    obs, _ = envs.reset(seed=10)
+    envs.close()
+    single = make_env(GOTO_OBJECT)
+    for i in range(3):
+        alone, _ = single.reset(seed=10 + i)
+        np.testing.assert_array_equal(obs["image"][i], alone["image"])
+
+
+def test_episode_tracker_reports_each_finished_episode_with_its_task():
+    tracker = EpisodeTracker(n_envs=2)
+    task_of = np.array([0, 1])
+    assert tracker.update(np.array([0.0, 0.0]), np.array([False, False]), ["a", "b"], task_of) == []
+    done = tracker.update(np.array([0.0, 0.7]), np.array([False, True]), ["a", "b"], task_of)
+    assert done == [(1, "b", 0.7, 2)]
+    done = tracker.update(np.array([0.5, 0.0]), np.array([True, True]), ["a", "c"], task_of)
+    assert done == [(0, "a", 0.5, 3), (1, "c", 0.0, 1)]
+
+
+def test_task_name():
+    assert task_name(GOTO_DOOR) == "GoToDoor-5x5"
