@@ -18,7 +18,7 @@ def demo(args: argparse.Namespace) -> int:
     """Tokenize one real observation and run the three (untrained) agents on it."""
     seed_everything(args.seed)
     envs = make_vector_env([args.env], 1)
-    obs, _ = envs.reset(seed=args.seed)
+    obs = envs.reset(seed=args.seed)
     envs.close()
     tokenizer = Tokenizer()
     tokens = tokenizer.encode(obs["image"], obs["mission"])

@@ -42,7 +42,11 @@ def task_name(env_id: str) -> str:
 
 
 class ImageAndMission(gym.ObservationWrapper):
-    """Keep the 7x7x3 image and the mission; the same observation space for every task, as vector envs need."""
+    """Keep the 7x7x3 image and the mission (one observation space for every task, as vector envs need).
+
+    `reset(options={"replay": actions})` resets and then takes those actions: how a resumed run rebuilds an
+    episode in progress exactly (MiniGrid's steps are deterministic given the reset seed).
+    """
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
@@ -52,6 +56,14 @@ class ImageAndMission(gym.ObservationWrapper):
                 "mission": spaces.Text(max_length=64, charset=string.ascii_lowercase + " "),
             }
         )
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        options = dict(options or {})
+        replay = options.pop("replay", [])
+        obs, info = super().reset(seed=seed, options=options)
+        for action in replay:
+            obs, *_ = self.step(action)
+        return obs, info
 
     def observation(self, observation: dict) -> dict:
         return {"image": observation["image"], "mission": observation["mission"]}
@@ -64,46 +76,88 @@ def make_env(env_id: str, render_mode: str | None = None) -> gym.Env:
     return ImageAndMission(gym.make(env_id, render_mode=render_mode))
 
 
+def episode_seed(seed: int, env_index: int, episode: int) -> int:
+    """Reset seed of an env's k-th episode: `seed + i` for the first, then a hash of (seed, i, k)."""
+    if episode == 0:
+        return seed + env_index
+    return int(np.random.SeedSequence([seed, env_index, episode]).generate_state(1)[0])
+
+
 @dataclass
+class Step:
+    """One vector step; `final_obs` is the observation each env reached, before a finished env is reset."""
+
+    obs: dict
+    rewards: np.ndarray  # (n_envs,)
+    terminated: np.ndarray  # (n_envs,) bool
+    truncated: np.ndarray  # (n_envs,) bool: time limit
+    final_obs: dict
+
+
 class TaskVectorEnv:
-    """A gymnasium vector env whose sub-envs are split equally between tasks (env i runs `env_ids[task_of[i]]`)."""
+    """A gymnasium vector env split equally between tasks; env i runs `env_ids[task_of[i]]`.
 
-    envs: gym.vector.VectorEnv
-    env_ids: tuple[str, ...]
-    task_of: np.ndarray  # (n_envs,) index into env_ids
+    Resets are done here, not by gymnasium's autoreset, so that every episode has a known seed and the state of
+    all envs is (episode counter, actions since reset) per env: small, exact, and restorable on resume.
+    """
 
-    @property
-    def num_envs(self) -> int:
-        return self.envs.num_envs
+    def __init__(self, env_ids: Sequence[str], n_envs: int, asynchronous: bool = False):
+        self.env_ids = tuple(env_ids)
+        if not self.env_ids:
+            raise ValueError("need at least one environment id")
+        if n_envs <= 0 or n_envs % len(self.env_ids):
+            raise ValueError(
+                f"n_envs={n_envs} must be a positive multiple of the number of tasks ({len(self.env_ids)})")
+        self.task_of = np.repeat(np.arange(len(self.env_ids)), n_envs // len(self.env_ids))  # (n_envs,)
+        fns = [partial(make_env, self.env_ids[t]) for t in self.task_of]
+        vector_cls = gym.vector.AsyncVectorEnv if asynchronous else gym.vector.SyncVectorEnv
+        self.envs = vector_cls(fns, autoreset_mode=AutoresetMode.DISABLED)
+        self.num_envs = n_envs
+        self.seed = 0
+        self.episodes = [0] * n_envs
+        self.actions: list[list[int]] = [[] for _ in range(n_envs)]
 
-    def reset(self, seed: int) -> tuple[dict, dict]:
-        """Reset every sub-env; env i is seeded with `seed + i`."""
-        return self.envs.reset(seed=seed)
+    def reset(self, seed: int) -> dict:
+        """Start every env's first episode; env i is seeded with `seed + i`."""
+        return self.restore({"seed": seed, "episodes": [0] * self.num_envs, "actions": [[]] * self.num_envs})
 
-    def step(self, actions: np.ndarray):
-        return self.envs.step(actions)
+    def step(self, actions: np.ndarray) -> Step:
+        obs, rewards, terminated, truncated, _ = self.envs.step(actions)
+        for i, action in enumerate(actions.tolist()):
+            self.actions[i].append(action)
+        done = terminated | truncated
+        final_obs = obs
+        if done.any():
+            for i in np.flatnonzero(done):
+                self.episodes[i] += 1
+                self.actions[i] = []
+            seeds = [episode_seed(self.seed, i, k) for i, k in enumerate(self.episodes)]
+            obs, _ = self.envs.reset(seed=seeds, options={"reset_mask": done})
+        return Step(obs, rewards, terminated, truncated, final_obs)
+
+    def state(self) -> dict:
+        """Everything needed to rebuild the envs exactly: plain ints and lists."""
+        return {"seed": self.seed, "episodes": list(self.episodes), "actions": [list(a) for a in self.actions]}
+
+    def restore(self, state: dict) -> dict:
+        """Rebuild every env's episode in progress from `state()`; returns the current observations."""
+        self.seed = int(state["seed"])
+        self.episodes = [int(k) for k in state["episodes"]]
+        self.actions = [[int(a) for a in actions] for actions in state["actions"]]
+        seeds = [episode_seed(self.seed, i, k) for i, k in enumerate(self.episodes)]
+        obs, _ = self.envs.reset(seed=seeds)
+        for i in np.flatnonzero([len(a) > 0 for a in self.actions]):  # each env replays its own actions
+            mask = np.arange(self.num_envs) == i
+            obs, _ = self.envs.reset(seed=seeds, options={"reset_mask": mask, "replay": self.actions[i]})
+        return obs
 
     def close(self) -> None:
         self.envs.close()
 
 
 def make_vector_env(env_ids: Sequence[str], n_envs: int, asynchronous: bool = False) -> TaskVectorEnv:
-    """`n_envs` sub-envs, `n_envs / len(env_ids)` per task, so every step gives equal samples of each task.
-
-    Autoreset is SAME_STEP: a finished sub-env returns its next episode's first observation at once and the
-    last observation of the finished episode in `info["final_obs"]` (needed to bootstrap at truncation).
-    """
-    env_ids = tuple(env_ids)
-    if not env_ids:
-        raise ValueError("need at least one environment id")
-    if n_envs <= 0 or n_envs % len(env_ids):
-        raise ValueError(f"n_envs={n_envs} must be a positive multiple of the number of tasks ({len(env_ids)})")
-    per_task = n_envs // len(env_ids)
-    task_of = np.repeat(np.arange(len(env_ids)), per_task)
-    fns = [partial(make_env, env_ids[t]) for t in task_of]
-    vector_cls = gym.vector.AsyncVectorEnv if asynchronous else gym.vector.SyncVectorEnv
-    envs = vector_cls(fns, autoreset_mode=AutoresetMode.SAME_STEP)
-    return TaskVectorEnv(envs=envs, env_ids=env_ids, task_of=task_of)
+    """`n_envs` sub-envs, `n_envs / len(env_ids)` per task, so every step gives equal samples of each task."""
+    return TaskVectorEnv(env_ids, n_envs, asynchronous)
 
 
 class EpisodeTracker:

@@ -9,13 +9,13 @@ from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT, make_vector_env
 def collect_observations(env_ids, n_envs: int, steps: int, seed: int = 0):
     """Images and missions seen by a uniformly random policy, `n_envs * steps` of them."""
     envs = make_vector_env(env_ids, n_envs)
-    obs, _ = envs.reset(seed=seed)
+    obs = envs.reset(seed=seed)
     rng = np.random.default_rng(seed)
     images, missions = [], []
     for _ in range(steps):
         images.append(obs["image"])
         missions.extend(obs["mission"])
-        obs, *_ = envs.step(rng.integers(0, envs.envs.single_action_space.n, envs.num_envs))
+        obs = envs.step(rng.integers(0, 7, envs.num_envs)).obs
     envs.close()
     return np.concatenate(images), missions
 

@@ -2,14 +2,14 @@ import numpy as np
 import pytest
 
 from lambert_tutorial.envs import (
-    FETCH, GOTO_DOOR, GOTO_OBJECT, MAX_MISSION_WORDS, MISSION_WORDS, VERB_PHRASES, EpisodeTracker, make_env,
+    FETCH, GOTO_DOOR, GOTO_OBJECT, MAX_MISSION_WORDS, MISSION_WORDS, VERB_PHRASES, EpisodeTracker, episode_seed, make_env,
     make_vector_env, task_name, verb_phrase,
 )
 
 
 def test_multitask_vector_env_gives_equal_samples_of_each_task():
     envs = make_vector_env([FETCH, GOTO_DOOR], n_envs=6)
-    obs, _ = envs.reset(seed=3)
+    obs = envs.reset(seed=3)
     seen = {FETCH: 0, GOTO_DOOR: 0}
     for _ in range(50):
         for i, mission in enumerate(obs["mission"]):
@@ -17,7 +17,7 @@ def test_multitask_vector_env_gives_equal_samples_of_each_task():
             # the sub-env really runs its task: GoToDoor missions name a door, Fetch missions never do
             assert mission.endswith("door") == (env_id == GOTO_DOOR)
             seen[env_id] += 1
-        obs, *_ = envs.step(np.random.default_rng(0).integers(0, 7, 6))
+        obs = envs.step(np.random.default_rng(0).integers(0, 7, 6)).obs
     envs.close()
     assert seen[FETCH] == seen[GOTO_DOOR] == 150
 
@@ -63,7 +63,7 @@ def test_real_missions_use_known_phrases_and_words(real_observations):
 def test_same_seed_same_first_observations_and_different_seed_differs():
     def first(seed):
         envs = make_vector_env([GOTO_OBJECT], n_envs=4)
-        obs, _ = envs.reset(seed=seed)
+        obs = envs.reset(seed=seed)
         envs.close()
         return obs
 
@@ -75,12 +75,49 @@ def test_same_seed_same_first_observations_and_different_seed_differs():
 
 def test_sub_env_i_is_seeded_with_seed_plus_i():
     envs = make_vector_env([GOTO_OBJECT], n_envs=3)
-    obs, _ = envs.reset(seed=10)
+    obs = envs.reset(seed=10)
     envs.close()
     single = make_env(GOTO_OBJECT)
     for i in range(3):
         alone, _ = single.reset(seed=10 + i)
         np.testing.assert_array_equal(obs["image"][i], alone["image"])
+
+
+@pytest.mark.parametrize("asynchronous", [False, True])
+def test_restored_envs_continue_exactly_like_uninterrupted_ones(asynchronous):
+    rng = np.random.default_rng(0)
+    actions = rng.integers(0, 7, (120, 4))
+    a = make_vector_env([FETCH, GOTO_DOOR], 4, asynchronous)
+    a.reset(seed=5)
+    for t in range(60):
+        a.step(actions[t])
+    state = a.state()
+    assert sum(state["episodes"]) > 4  # episodes ended and were re-seeded along the way
+    b = make_vector_env([FETCH, GOTO_DOOR], 4, asynchronous)
+    b.restore(state)
+    for t in range(60, 120):
+        sa, sb = a.step(actions[t]), b.step(actions[t])
+        np.testing.assert_array_equal(sa.obs["image"], sb.obs["image"])
+        assert sa.obs["mission"] == sb.obs["mission"]
+        np.testing.assert_array_equal(sa.rewards, sb.rewards)
+        np.testing.assert_array_equal(sa.terminated, sb.terminated)
+    a.close()
+    b.close()
+
+
+def test_final_obs_is_the_last_observation_of_the_finished_episode():
+    envs = make_vector_env([GOTO_DOOR], 2)
+    envs.reset(seed=0)
+    done_action = np.array([6, 2])  # "done" ends the first env's episode at once; "forward" keeps the second going
+    step = envs.step(done_action)
+    assert step.terminated.tolist() == [True, False]
+    single = make_env(GOTO_DOOR)
+    single.reset(seed=0)
+    last, *_ = single.step(6)
+    np.testing.assert_array_equal(step.final_obs["image"][0], last["image"])
+    first_of_next, _ = single.reset(seed=episode_seed(0, 0, 1))
+    np.testing.assert_array_equal(step.obs["image"][0], first_of_next["image"])
+    envs.close()
 
 
 def test_episode_tracker_reports_each_finished_episode_with_its_task():
