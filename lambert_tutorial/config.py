@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
+from typing import get_origin, get_type_hints
+
+from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT
 
 
 @dataclass
@@ -48,3 +51,151 @@ class ModelConfig:
     bert: BertConfig = field(default_factory=BertConfig)  # lambert and lambert-noml
     cnn_gru: CnnGruConfig = field(default_factory=CnnGruConfig)  # cnn-gru
     heads: HeadsConfig = field(default_factory=HeadsConfig)  # all three: the same actor-critic heads
+
+
+SETTINGS = ("scratch", "multitask", "transfer")
+
+
+@dataclass
+class EnvConfig:
+    """The MiniGrid tasks of each setting (paper sec. 4.1.2), by gymnasium id."""
+
+    scratch: tuple[str, ...] = (GOTO_OBJECT,)  # "learn from scratch at the GoToObject environment"
+    multitask: tuple[str, ...] = (FETCH, GOTO_DOOR)  # "multitask learning at the Fetch and GoToDoor environments"
+    transfer: tuple[str, ...] = (GOTO_OBJECT,)  # GoToObject again, starting from the multitask model
+
+    def of(self, setting: str) -> tuple[str, ...]:
+        """The env ids of a setting."""
+        if setting not in SETTINGS:
+            raise ValueError(f"unknown setting {setting!r}; choose from {', '.join(SETTINGS)}")
+        return tuple(getattr(self, setting))
+
+
+@dataclass
+class RolloutConfig:
+    """Acting: N envs x T steps per update (Algorithm 1, lines 2-3)."""
+
+    n_envs: int = 64  # N; even, so the multitask split is exact, and a wide batch for inference
+    n_steps: int = 126  # T; 64 x 126 = 8064, the paper's steps per update (Fig. 4 caption)
+    asynchronous: bool = False  # subprocess envs; only pays off with spare cores (MiniGrid steps in ~0.2 ms)
+
+
+@dataclass
+class PPOConfig:
+    """PPO (paper eq. 2-3 and Table 1) and the optimiser; values the paper leaves open carry a reason."""
+
+    clip_eps: float = 0.2  # paper Table 1: epsilon
+    value_coef: float = 0.5  # paper Table 1: c1
+    entropy_coef: float = 0.01  # paper Table 1: c2
+    gamma: float = 0.99  # not given; the usual discount, and MiniGrid's reward already decays with time
+    gae_lambda: float = 0.95  # not given; the PPO paper's and rl-starter-files' value
+    epochs: int = 4  # K; not given; rl-starter-files' default
+    minibatch_size: int = 576  # B; not given; 8064 / 14, a wide batch keeps the CPU's matrix units busy
+    lr: float = 3e-4  # not given; the usual Adam rate for a small transformer under PPO
+    adam_eps: float = 1e-5  # CleanRL's PPO value; a larger eps damps early Adam steps
+    max_grad_norm: float = 0.5  # not given; rl-starter-files' and CleanRL's value
+    norm_adv: bool = True  # advantages normalised per minibatch (CleanRL); scale-free across tasks
+
+
+@dataclass
+class ExperimentConfig:
+    """One training run: a setting, a model, a seed, and every component's settings."""
+
+    setting: str = "scratch"  # scratch | multitask | transfer
+    seed: int = 0  # python, numpy, torch and masking RNGs; env i starts from seed + i
+    preset: str = "small"  # the preset these values came from (quick | small | paper | starter)
+    total_steps: int = 806_400  # env steps to train for
+    device: str = "auto"  # auto | cpu | cuda
+    model: ModelConfig = field(default_factory=ModelConfig)
+    envs: EnvConfig = field(default_factory=EnvConfig)
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    mask: MaskConfig = field(default_factory=MaskConfig)
+
+    @property
+    def steps_per_update(self) -> int:
+        return self.rollout.n_envs * self.rollout.n_steps
+
+    @property
+    def env_ids(self) -> tuple[str, ...]:
+        return self.envs.of(self.setting)
+
+
+def _experiment(setting: str, model: str, seed: int, preset: str, **parts) -> ExperimentConfig:
+    """An ExperimentConfig with the model named and the given parts replaced."""
+    cfg = ExperimentConfig(setting=setting, seed=seed, preset=preset, model=ModelConfig(name=model), **parts)
+    cfg.envs.of(setting)  # validates the setting
+    if model == "cnn-gru":  # the paper fixes only lamBERT's hyperparameters; the baseline keeps its own rate
+        cfg.ppo = replace(cfg.ppo, lr=1e-3)  # rl-starter-files' rate for this network
+    return cfg
+
+
+def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
+    """Seconds: for tests and the notebooks' quick mode (2 updates of 4 envs x 16 steps)."""
+    return _experiment(
+        setting, model, seed, "quick", total_steps=128,
+        rollout=RolloutConfig(n_envs=4, n_steps=16),  # tiny, so that every CLI path runs in the test suite
+        ppo=PPOConfig(epochs=2, minibatch_size=32),  # 2 epochs x 2 minibatches: still exercises the update loop
+    )
+
+
+def small(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
+    """A reduced reproduction of every figure that a 2-core CPU finishes (see the README for its duration)."""
+    return _experiment(setting, model, seed, "small", total_steps=SMALL_STEPS[setting])
+
+
+def paper(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
+    """The paper's scale, for a GPU machine."""
+    envs = EnvConfig(
+        scratch=(GOTO_OBJECT,),  # MiniGrid's GoToObject default (6x6, 2 objects)
+        multitask=("MiniGrid-Fetch-8x8-N3-v0", GOTO_DOOR),  # FetchEnv's default size (8x8, 3 objects)
+        transfer=(GOTO_OBJECT,),
+    )
+    return _experiment(setting, model, seed, "paper", total_steps=PAPER_STEPS, envs=envs)
+
+
+def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> ExperimentConfig:
+    """rl-starter-files' PPO defaults (16 x 128 frames, 4 epochs, batch 256, lr 1e-3), for comparisons with it."""
+    cfg = _experiment(
+        setting, model, seed, "starter", total_steps=600_000,
+        rollout=RolloutConfig(n_envs=16, n_steps=128),
+        ppo=PPOConfig(epochs=4, minibatch_size=256, lr=1e-3, adam_eps=1e-8, norm_adv=False),
+    )
+    return cfg
+
+
+PRESETS = {"quick": quick, "small": small, "paper": paper, "starter": starter}
+# Steps per run of the small preset, sized from measured CPU throughput (README, "Presets").
+SMALL_STEPS = {"scratch": 403_200, "multitask": 403_200, "transfer": 201_600}
+PAPER_STEPS = 4_032_000  # not given in the paper; 500 updates of 8064 steps
+
+
+def preset_config(preset: str, setting: str, model: str, seed: int) -> ExperimentConfig:
+    """The config of a preset, with clear errors for unknown names."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}")
+    return PRESETS[preset](setting, model, seed)
+
+
+def to_dict(cfg: ExperimentConfig) -> dict:
+    """Plain dict for config.json."""
+    return asdict(cfg)
+
+
+def from_dict(data: dict, cls: type = ExperimentConfig):
+    """Rebuild a (nested) config dataclass from `to_dict`'s output, e.g. a run's config.json."""
+    hints = get_type_hints(cls)
+    kwargs = {}
+    for f in fields(cls):
+        if f.name not in data:
+            continue
+        value, hint = data[f.name], hints[f.name]
+        if is_dataclass(hint):
+            value = from_dict(value, hint)
+        elif get_origin(hint) is tuple:
+            value = tuple(value)
+        kwargs[f.name] = value
+    unknown = set(data) - {f.name for f in fields(cls)}
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} fields: {', '.join(sorted(unknown))}")
+    return cls(**kwargs)

@@ -6,6 +6,7 @@ import string
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import NamedTuple
 
 import gymnasium as gym
 import minigrid  # noqa: F401  (importing registers the MiniGrid-* ids with gymnasium)
@@ -160,18 +161,28 @@ def make_vector_env(env_ids: Sequence[str], n_envs: int, asynchronous: bool = Fa
     return TaskVectorEnv(env_ids, n_envs, asynchronous)
 
 
+class Episode(NamedTuple):
+    """A finished episode: which task, its mission, its return and its length."""
+
+    task: int
+    mission: str
+    ret: float
+    length: int
+
+
 class EpisodeTracker:
-    """Accumulates per-env returns; yields (task index, mission, return, length) of each finished episode."""
+    """Accumulates per-env returns and reports each finished episode."""
 
     def __init__(self, n_envs: int):
         self.returns = np.zeros(n_envs)
         self.lengths = np.zeros(n_envs, dtype=np.int64)
 
-    def update(self, rewards: np.ndarray, dones: np.ndarray, missions: Sequence[str], task_of: np.ndarray):
-        """Add one step; `missions` are those the agent acted on (before any autoreset)."""
+    def update(self, rewards: np.ndarray, dones: np.ndarray, missions: Sequence[str],
+               task_of: np.ndarray) -> list[Episode]:
+        """Add one step; `missions` are those the agent acted on (before any reset)."""
         self.returns += rewards
         self.lengths += 1
-        finished = [(int(task_of[i]), missions[i], float(self.returns[i]), int(self.lengths[i]))
+        finished = [Episode(int(task_of[i]), missions[i], float(self.returns[i]), int(self.lengths[i]))
                     for i in np.flatnonzero(dones)]
         self.returns[dones] = 0.0
         self.lengths[dones] = 0

@@ -77,12 +77,17 @@ class Tokenizer:
         ids[:, 1:N_VISION + 1] = torch.from_numpy(vision)
         ids[:, N_VISION + 1] = self.sep_id
         ids[:, self.language_start:] = torch.stack([self.language_row(m) for m in missions])
-        batch = len(vision)
+        return self.from_ids(ids)
+
+    def from_ids(self, input_ids: torch.Tensor) -> TokenBatch:
+        """The full batch for token ids (B, L): segments and positions are fixed by the layout, PAD by the ids."""
+        batch = input_ids.shape[0]
+        device = input_ids.device
         return TokenBatch(
-            input_ids=ids,
-            segment_ids=self._segment.expand(batch, -1).clone(),
-            position_ids=torch.arange(self.seq_len).expand(batch, -1).clone(),
-            pad_mask=ids == self.pad_id,
+            input_ids=input_ids,
+            segment_ids=self._segment.to(device).expand(batch, -1),
+            position_ids=torch.arange(self.seq_len, device=device).expand(batch, -1),
+            pad_mask=input_ids == self.pad_id,
         )
 
     def vision_ids(self, images: np.ndarray) -> np.ndarray:

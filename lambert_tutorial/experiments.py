@@ -1,0 +1,167 @@
+"""Training runs (Algorithm 1 end to end), their directories, and the sweep of the paper's experiments."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from lambert_tutorial.agents import VARIANTS, make_agent
+from lambert_tutorial.config import ExperimentConfig, preset_config, to_dict
+from lambert_tutorial.envs import Episode, make_vector_env, task_name
+from lambert_tutorial.ppo import PPOUpdate
+from lambert_tutorial.rollout import RolloutCollector
+from lambert_tutorial.runlog import (
+    RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
+    write_config,
+)
+from lambert_tutorial.runtime import resolve_device, seed_everything
+from lambert_tutorial.tokenizer import Tokenizer
+
+BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "loss_ppo", "loss_mask", "entropy",
+                "value_loss", "approx_kl", "clip_frac")
+SWEEP_ORDER = ("multitask", "scratch", "transfer")  # transfer starts from the multitask runs
+MODELS = tuple(VARIANTS)
+SEEDS = (0, 1, 2)  # the paper's three seeds per model
+
+
+class RunError(Exception):
+    """A run that cannot start as asked (missing transfer source, config mismatch)."""
+
+
+def run_dir(out: Path, setting: str, model: str, seed: int) -> Path:
+    """DIR/<setting>/<model>/seed<S>, the contract's layout."""
+    return Path(out) / setting / model / f"seed{seed}"
+
+
+def log_columns(cfg: ExperimentConfig) -> list[str]:
+    return list(BASE_COLUMNS) + [f"return_mean/{task_name(e)}" for e in cfg.env_ids]
+
+
+def episode_stats(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict[str, float]:
+    """Mean return over the update's finished episodes, overall and per task (absent when none finished)."""
+    row: dict[str, float] = {"episodes": len(episodes)}
+    if episodes:
+        row["return_mean"] = float(np.mean([e.ret for e in episodes]))
+    for task, env_id in enumerate(env_ids):
+        returns = [e.ret for e in episodes if e.task == task]
+        if returns:
+            row[f"return_mean/{task_name(env_id)}"] = float(np.mean(returns))
+    return row
+
+
+def transfer_source(cfg: ExperimentConfig, out: Path) -> Path:
+    """The final multitask checkpoint of the same model and seed; RunError naming the path if it is missing."""
+    source = run_dir(out, "multitask", cfg.model.name, cfg.seed) / "checkpoint.pt"
+    if not source.exists():
+        raise RunError(f"transfer needs the multitask run's checkpoint {source}, which does not exist; train "
+                       f"--setting multitask --model {cfg.model.name} --seed {cfg.seed} first")
+    state = load_checkpoint(source)
+    if not state["complete"]:
+        raise RunError(f"the multitask run {source.parent} is not finished (step {state['step']}); resume it first")
+    return source
+
+
+def check_resumable(run: Path, cfg: ExperimentConfig) -> None:
+    """A run directory holding another config is refused, naming the differing fields."""
+    differences = config_differences(read_config(run), to_dict(cfg))
+    if differences:
+        raise RunError(f"{run} holds a run with a different config ({', '.join(differences)}); "
+                       "use another --out or delete that directory")
+
+
+def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
+          on_update: Callable[[dict], None] | None = None) -> Path:
+    """Train one run to `cfg.total_steps`, resuming from its checkpoint; returns the run directory."""
+    run = run_dir(out, cfg.setting, cfg.model.name, cfg.seed)
+    ckpt_path = run / "checkpoint.pt"
+    resuming = ckpt_path.exists()
+    if resuming:
+        check_resumable(run, cfg)
+    source = transfer_source(cfg, out) if cfg.setting == "transfer" and not resuming else None
+    if cfg.total_steps % cfg.steps_per_update:
+        raise ValueError(f"total_steps={cfg.total_steps} is not a multiple of {cfg.steps_per_update} steps per update")
+
+    # --- build ---
+    device = resolve_device(cfg.device)
+    generator = seed_everything(cfg.seed)
+    tokenizer = Tokenizer()
+    agent = make_agent(cfg.model, tokenizer).to(device)
+    update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator)
+    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, cfg.rollout.asynchronous)
+    collector = RolloutCollector(envs, tokenizer, agent, device)
+    log = RunLog(run / "log.csv", log_columns(cfg))
+
+    # --- start or resume ---
+    if resuming:
+        state = load_checkpoint(ckpt_path)
+        agent.load_state_dict(state["agent"])
+        update.optimizer.load_state_dict(state["optimizer"])
+        restore_rng(state["rng"])
+        generator.set_state(state["mask_rng"])
+        collector.restore(state["collector"])
+        n_updates, wall_s = state["update"], state["wall_s"]
+        log.truncate(n_updates)  # rows written after the last checkpoint are redone
+    else:
+        if source is not None:  # transfer: the multitask weights, a fresh optimizer for the new task
+            agent.load_state_dict(load_checkpoint(source)["agent"])
+        write_config(run, to_dict(cfg))
+        collector.reset(cfg.seed)
+        n_updates, wall_s = 0, 0.0
+    total_updates = cfg.total_steps // cfg.steps_per_update
+    if n_updates >= total_updates:
+        envs.close()
+        print(f"{run}: complete ({n_updates} updates, {cfg.total_steps:,} steps); nothing to do")
+        return run
+
+    # --- train ---
+    bar = tqdm(total=cfg.total_steps, initial=n_updates * cfg.steps_per_update, unit="step", disable=not progress,
+               desc=f"{cfg.setting}/{cfg.model.name}/seed{cfg.seed}", dynamic_ncols=True)
+    try:
+        while n_updates < total_updates:
+            start = time.perf_counter()
+            rollout, episodes = collector.collect(cfg.rollout.n_steps)
+            terms = update(rollout, device)
+            for name, value in terms.items():
+                if not math.isfinite(value):
+                    raise FloatingPointError(f"{name} is {value} at update {n_updates + 1}; "
+                                             f"the last good checkpoint {ckpt_path} is kept")
+            elapsed = time.perf_counter() - start
+            n_updates += 1
+            wall_s += elapsed
+            row = {"update": n_updates, "step": n_updates * cfg.steps_per_update,
+                   "fps": cfg.steps_per_update / elapsed, "wall_s": wall_s,
+                   **episode_stats(episodes, cfg.env_ids), **terms}
+            log.append(row)
+            save_checkpoint(ckpt_path, {
+                "agent": agent.state_dict(), "optimizer": update.optimizer.state_dict(), "update": n_updates,
+                "step": row["step"], "complete": n_updates >= total_updates, "wall_s": wall_s,
+                "rng": capture_rng(), "mask_rng": generator.get_state(), "collector": collector.state(),
+            })
+            bar.update(cfg.steps_per_update)
+            bar.set_postfix(fps=f"{row['fps']:.0f}", ret=f"{row.get('return_mean', float('nan')):.2f}")
+            if on_update is not None:
+                on_update(row)
+    finally:
+        bar.close()
+        envs.close()
+    return run
+
+
+def sweep(preset: str, out: Path, seeds: Iterable[int] = SEEDS, models: Iterable[str] = MODELS,
+          progress: bool = True, **overrides) -> list[Path]:
+    """Every setting x model x seed of a preset, multitask before transfer; finished runs are skipped."""
+    runs = []
+    for setting in SWEEP_ORDER:
+        for model in models:
+            for seed in seeds:
+                cfg = preset_config(preset, setting, model, seed)
+                for name, value in overrides.items():
+                    setattr(cfg, name, value)
+                runs.append(train(cfg, out, progress=progress))
+    return runs

@@ -1,0 +1,147 @@
+"""Figures of the paper (Fig. 3 reward curves, per-mission rewards) as pure array -> Figure functions."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+MODELS = ("lambert", "lambert-noml", "cnn-gru")
+MODEL_COLORS = {"lambert": "tab:red", "lambert-noml": "tab:blue", "cnn-gru": "tab:green"}
+MODEL_LABELS = {"lambert": "lamBERT (prop.)", "lambert-noml": "lamBERT (w/o ML)", "cnn-gru": "CNN+GRU"}
+SETTINGS = ("scratch", "multitask", "transfer")
+SETTING_TITLES = {
+    "scratch": "(a) From scratch: GoToObject",
+    "multitask": "(b) Multitask: Fetch + GoToDoor",
+    "transfer": "(c) Transfer: GoToObject",
+}
+VERB_PHRASES = ("go to the", "get a", "go get a", "fetch a", "go fetch a", "you must fetch a")
+
+Curve = tuple[np.ndarray, np.ndarray]
+
+
+def _check_curve(steps: np.ndarray, values: np.ndarray, i: int) -> None:
+    """Reject curves np.interp would silently misread."""
+    if steps.ndim != 1 or steps.shape != values.shape or steps.size == 0:
+        raise ValueError(f"curve {i}: steps and returns must be non-empty 1-D arrays of equal length")
+    if np.any(np.diff(steps) <= 0):
+        raise ValueError(f"curve {i}: steps must be strictly increasing")
+
+
+def mean_band(curves: list[Curve], n_points: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Resample seeds onto their common step range; return (grid, mean, std with ddof=0)."""
+    if not curves:
+        raise ValueError("mean_band needs at least one curve, got an empty list")
+    if n_points < 1:
+        raise ValueError(f"n_points must be positive, got {n_points}")
+    arrays = [(np.asarray(s, dtype=float), np.asarray(v, dtype=float)) for s, v in curves]
+    for i, (steps, values) in enumerate(arrays):
+        _check_curve(steps, values, i)
+    lo = max(steps[0] for steps, _ in arrays)
+    hi = min(steps[-1] for steps, _ in arrays)
+    if lo > hi:
+        raise ValueError(f"curves do not overlap: the latest start ({lo:g}) is after the earliest end ({hi:g})")
+    # Only the overlap: extrapolating a seed that stopped early would invent data.
+    grid = np.linspace(lo, hi, n_points) if lo < hi else np.array([lo])
+    resampled = np.stack([np.interp(grid, steps, values) for steps, values in arrays])
+    return grid, resampled.mean(axis=0), resampled.std(axis=0, ddof=0)
+
+
+def _ordered_models(keys: Sequence[str]) -> list[str]:
+    """Paper models first in their fixed order, then any others as given."""
+    return [m for m in MODELS if m in keys] + [m for m in keys if m not in MODELS]
+
+
+def _seeds_label(model: str, n: int) -> str:
+    """Legend entry with the seed count, e.g. 'lamBERT (prop.) (3 seeds)'."""
+    return f"{MODEL_LABELS.get(model, model)} ({n} seed{'s' if n != 1 else ''})"
+
+
+def _no_runs(ax: Axes) -> None:
+    """Mark an empty panel so a missing setting is not mistaken for zero reward."""
+    ax.text(0.5, 0.5, "no runs", ha="center", va="center", transform=ax.transAxes)
+
+
+def _curve_panel(ax: Axes, runs: Mapping[str, list[Curve]] | None, band: float) -> None:
+    """One setting: a mean line and a ± band·σ shade per model."""
+    runs = {m: seeds for m, seeds in (runs or {}).items() if seeds}
+    if not runs:
+        _no_runs(ax)
+        return
+    for model in _ordered_models(list(runs)):
+        grid, mean, std = mean_band(runs[model])
+        color = MODEL_COLORS.get(model)
+        (line,) = ax.plot(grid, mean, color=color, label=_seeds_label(model, len(runs[model])))
+        ax.fill_between(grid, mean - band * std, mean + band * std, color=line.get_color(), alpha=0.25,
+                        linewidth=0)
+    ax.legend(loc="lower right")
+
+
+def reward_curves(curves: Mapping[str, Mapping[str, list[Curve]]], band: float = 0.5) -> Figure:
+    """Fig. 3: mean return vs env steps per setting, shaded mean ± band·σ over seeds."""
+    fig = Figure(figsize=(15, 4.2), layout="constrained")
+    axes = fig.subplots(1, len(SETTINGS))
+    for ax, setting in zip(axes, SETTINGS):
+        _curve_panel(ax, curves.get(setting), band)
+        ax.set_title(SETTING_TITLES[setting])
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("return")
+        ax.set_ylim(0, 1)  # MiniGrid rewards lie in [0, 1]; a fixed axis keeps panels comparable
+    return fig
+
+
+def _phrase_stats(seeds: list[Mapping[str, float]], phrases: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std (ddof=0) over the seeds that report each phrase; NaN where none does."""
+    means, stds = [], []
+    for phrase in phrases:
+        vals = np.array([s[phrase] for s in seeds if phrase in s], dtype=float)
+        means.append(vals.mean() if vals.size else np.nan)
+        stds.append(vals.std(ddof=0) if vals.size else np.nan)
+    return np.array(means), np.array(stds)
+
+
+def reward_per_mission(results: Mapping[str, list[Mapping[str, float]]], band: float = 0.5) -> Figure:
+    """Grouped bars of mean reward per verb phrase and model, error bars ± band·σ over seeds."""
+    fig = Figure(figsize=(10, 4.2), layout="constrained")
+    ax = fig.subplots()
+    results = {m: seeds for m, seeds in results.items() if seeds}
+    phrases = [p for p in VERB_PHRASES if any(p in s for seeds in results.values() for s in seeds)]
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("reward")
+    if not phrases:
+        _no_runs(ax)
+        return fig
+    models = _ordered_models(list(results))
+    width = 0.8 / len(models)
+    x = np.arange(len(phrases))
+    for k, model in enumerate(models):
+        mean, std = _phrase_stats(results[model], phrases)
+        ax.bar(x + (k - (len(models) - 1) / 2) * width, mean, width, yerr=band * std, capsize=3,
+               color=MODEL_COLORS.get(model), label=_seeds_label(model, len(results[model])))
+    ax.set_xticks(x, [f'"{p}"' for p in phrases])
+    ax.legend(loc="upper right")
+    return fig
+
+
+def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
+    """Write fig atomically (same-directory temp file, then os.replace); format from the extension."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fmt = path.suffix.lstrip(".").lower() or "png"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format=fmt, dpi=120, bbox_inches="tight")
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a figure should be readable like any other file
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

@@ -1,0 +1,120 @@
+"""PPO with the mask loss (paper eq. 2-4, Algorithm 1 lines 4-10): GAE, the clipped loss, the update."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from lambert_tutorial.agents import Variant
+from lambert_tutorial.config import MaskConfig, PPOConfig
+from lambert_tutorial.masking import mask_loss, mask_tokens
+from lambert_tutorial.rollout import Rollout
+from lambert_tutorial.tokenizer import Tokenizer
+
+
+def compute_gae(
+    rewards: torch.Tensor,
+    values: torch.Tensor,
+    next_values: torch.Tensor,
+    terminated: torch.Tensor,
+    truncated: torch.Tensor,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Advantages and returns (T, N) by GAE.
+
+    delta_t = r_t + gamma * V(s_{t+1}) * (1 - terminated_t) - V(s_t); A_t = delta_t + gamma * lambda * (1 - done_t) A_{t+1}.
+    At a termination nothing follows, so there is no bootstrap. At a time-limit truncation the episode was cut,
+    not finished: we bootstrap from V of its last observation (`next_values` holds it there), and the sum stops,
+    since the next row belongs to a new episode.
+    """
+    not_terminal = (~terminated).float()
+    continues = (~(terminated | truncated)).float()
+    deltas = rewards + gamma * next_values * not_terminal - values
+    advantages = torch.zeros_like(rewards)
+    running = torch.zeros_like(rewards[0])
+    for t in reversed(range(rewards.shape[0])):
+        running = deltas[t] + gamma * gae_lambda * continues[t] * running
+        advantages[t] = running
+    return advantages, advantages + values
+
+
+def clipped_surrogate(new_log_probs: torch.Tensor, old_log_probs: torch.Tensor, advantages: torch.Tensor,
+                      clip_eps: float) -> torch.Tensor:
+    """-E[min(r A, clip(r, 1 - eps, 1 + eps) A)], r = pi_theta / pi_old (eq. 2-3)."""
+    ratio = (new_log_probs - old_log_probs).exp()
+    return -torch.min(ratio * advantages, ratio.clamp(1 - clip_eps, 1 + clip_eps) * advantages).mean()
+
+
+class PPOUpdate:
+    """K epochs of minibatch steps on L = L_ml + L_ppo (lambert), L_ppo (lambert-noml on masked inputs, cnn-gru)."""
+
+    def __init__(self, agent: nn.Module, tokenizer: Tokenizer, variant: Variant, cfg: PPOConfig,
+                 mask_cfg: MaskConfig, generator: torch.Generator):
+        self.agent, self.tokenizer, self.variant, self.cfg, self.mask_cfg = agent, tokenizer, variant, cfg, mask_cfg
+        self.generator = generator  # masking and minibatch order: seeded, checkpointed
+        self.optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
+
+    def samples(self, rollout: Rollout) -> dict[str, torch.Tensor]:
+        """Flatten (T, N) to T*N samples, add advantages, and make D masked copies of each (Algorithm 1, 6-8)."""
+        advantages, returns = compute_gae(rollout.rewards, rollout.values, rollout.next_values, rollout.terminated,
+                                          rollout.truncated, self.cfg.gamma, self.cfg.gae_lambda)
+        flat = {
+            "input_ids": rollout.input_ids.flatten(0, 1),  # (T*N, L)
+            "actions": rollout.actions.flatten(),
+            "old_log_probs": rollout.log_probs.flatten(),
+            "advantages": advantages.flatten(),
+            "returns": returns.flatten(),
+        }
+        if not self.variant.masked_inputs:
+            return flat
+        copies = self.mask_cfg.copies
+        tokens = self.tokenizer.from_ids(flat["input_ids"])
+        masked, labels = mask_tokens(tokens, self.tokenizer, self.generator, copies, self.mask_cfg.rate)
+        samples = {k: v.repeat_interleave(copies, dim=0) for k, v in flat.items()}  # (T*N*D, ...)
+        samples["input_ids"], samples["labels"] = masked, labels
+        return samples
+
+    def minibatch_loss(self, mb: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """L for one minibatch and its terms."""
+        tokens = self.tokenizer.from_ids(mb["input_ids"])
+        out = self.agent(tokens, need_mlm=self.variant.mask_loss)
+        dist = torch.distributions.Categorical(logits=out.logits)
+        new_log_probs = dist.log_prob(mb["actions"])
+        advantages = mb["advantages"]
+        if self.cfg.norm_adv:
+            advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        policy_loss = clipped_surrogate(new_log_probs, mb["old_log_probs"], advantages, self.cfg.clip_eps)
+        value_loss = (out.value - mb["returns"]).pow(2).mean()  # L^VF, squared error
+        entropy = dist.entropy().mean()  # S[pi_theta](o_t\mt)
+        loss_ppo = policy_loss + self.cfg.value_coef * value_loss - self.cfg.entropy_coef * entropy
+        log_ratio = new_log_probs - mb["old_log_probs"]
+        terms = {
+            "loss_ppo": loss_ppo, "entropy": entropy, "value_loss": value_loss,
+            "approx_kl": ((log_ratio.exp() - 1) - log_ratio).mean(),  # Schulman's low-variance estimator
+            "clip_frac": ((log_ratio.exp() - 1).abs() > self.cfg.clip_eps).float().mean(),
+        }
+        if not self.variant.mask_loss:
+            return loss_ppo, terms
+        terms["loss_mask"] = mask_loss(out.mlm_logits, mb["labels"])
+        return terms["loss_mask"] + loss_ppo, terms  # eq. 4: L = L_ml + L_ppo
+
+    def __call__(self, rollout: Rollout, device: torch.device) -> dict[str, float]:
+        """Optimise L for K epochs over minibatches of B; returns the mean of each term."""
+        samples = {k: v.to(device) for k, v in self.samples(rollout).items()}
+        n = len(samples["actions"])
+        totals: dict[str, float] = {}
+        n_steps = 0
+        for _ in range(self.cfg.epochs):
+            order = torch.randperm(n, generator=self.generator).to(device)
+            for start in range(0, n, self.cfg.minibatch_size):
+                mb = {k: v[order[start:start + self.cfg.minibatch_size]] for k, v in samples.items()}
+                loss, terms = self.minibatch_loss(mb)
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.agent.parameters(), self.cfg.max_grad_norm)
+                self.optimizer.step()
+                for k, v in terms.items():
+                    totals[k] = totals.get(k, 0.0) + v.item()
+                n_steps += 1
+        return {k: v / n_steps for k, v in totals.items()}
