@@ -1,20 +1,95 @@
-"""The `lambert-tutorial` command line."""
+"""The `lambert-tutorial` command line: train, reproduce, evaluate, figures, demo."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import torch
 
 from lambert_tutorial.agents import VARIANTS, count_parameters, make_agent
-from lambert_tutorial.config import ModelConfig
-from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT, make_vector_env
+from lambert_tutorial.config import MODELS, PRESETS, SETTINGS, ModelConfig, preset_config
+from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT, make_env, make_vector_env
 from lambert_tutorial.runtime import seed_everything
 from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
 
 
-def demo(args: argparse.Namespace) -> int:
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit code 2), as a user expects of a bad value."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def existing_dir(text: str) -> Path:
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"directory {text!r} does not exist")
+    return path
+
+
+def env_id(text: str) -> str:
+    try:
+        make_env(text).close()
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from lambert_tutorial.experiments import train
+
+    cfg = preset_config(args.preset, args.setting, args.model, args.seed)
+    if args.steps is not None:
+        cfg.total_steps = args.steps
+    if args.env is not None:
+        setattr(cfg.envs, args.setting, (args.env,))
+    cfg.device = args.device
+    train(cfg, args.out)
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from lambert_tutorial.evaluate import evaluate
+    from lambert_tutorial.experiments import run_dir, sweep
+    from lambert_tutorial.results import make_figures
+
+    sweep(args.preset, args.out, seeds=args.seeds, device=args.device)
+    for model in MODELS:  # the per-instruction figure is of the multitask setting
+        for seed in args.seeds:
+            evaluate(run_dir(args.out, "multitask", model, seed), args.episodes, args.device)
+    for path in make_figures(args.out, args.out / "figures"):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from lambert_tutorial.evaluate import evaluate
+
+    result = evaluate(args.run, args.episodes, args.device)
+    for phrase, stats in result["per_phrase"].items():
+        print(f"{phrase!r:>20}: {stats['mean']:.3f} over {stats['episodes']} episodes")
+    print(f"wrote {args.run / 'per_mission.json'}")
+    return 0
+
+
+def cmd_figures(args: argparse.Namespace) -> int:
+    from lambert_tutorial.results import make_figures
+
+    for path in make_figures(args.runs, args.out):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
     """Tokenize one real observation and run the three (untrained) agents on it."""
     seed_everything(args.seed)
     envs = make_vector_env([args.env], 1)
@@ -40,19 +115,61 @@ def demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="where to run (default: auto)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lambert-tutorial", description=__doc__)
-    commands = parser.add_subparsers(dest="command", required=True)
+    parser = Parser(prog="lambert-tutorial", description="lamBERT (Miyazawa et al., 2020) rebuilt from scratch.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+
+    p = commands.add_parser("train", help="train one setting x model x seed (re-running resumes)")
+    p.add_argument("--setting", required=True, choices=SETTINGS)
+    p.add_argument("--model", required=True, choices=MODELS)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--preset", default="small", choices=list(PRESETS), help="quick | small | paper | starter")
+    p.add_argument("--out", type=Path, required=True, help="writes OUT/<setting>/<model>/seed<S>/")
+    p.add_argument("--steps", type=positive_int, help="override the preset's total env steps")
+    p.add_argument("--env", type=env_id, help="override the setting's tasks with this one gymnasium id")
+    add_common(p)
+    p.set_defaults(func=cmd_train)
+
+    p = commands.add_parser("reproduce", help="every setting x model x seed of a preset, then the figures")
+    p.add_argument("--preset", default="small", choices=list(PRESETS))
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--episodes", type=positive_int, default=300, help="evaluation episodes per multitask run")
+    add_common(p)
+    p.set_defaults(func=cmd_reproduce)
+
+    p = commands.add_parser("evaluate", help="reward per verb phrase of a run, to RUN/per_mission.json")
+    p.add_argument("--run", type=existing_dir, required=True, help="a run directory (holding checkpoint.pt)")
+    p.add_argument("--episodes", type=positive_int, default=300)
+    add_common(p)
+    p.set_defaults(func=cmd_evaluate)
+
+    p = commands.add_parser("figures", help="reward_curves.png and reward_per_mission.png from runs")
+    p.add_argument("--runs", type=existing_dir, required=True, help="the --out of train / reproduce")
+    p.add_argument("--out", type=Path, required=True, help="directory for the figures")
+    p.set_defaults(func=cmd_figures)
+
     p = commands.add_parser("demo", help="tokenize a real MiniGrid observation and run the three agents on it")
     p.add_argument("--env", default=GOTO_OBJECT, choices=[GOTO_OBJECT, GOTO_DOOR, FETCH], help="gymnasium id")
     p.add_argument("--seed", type=int, default=0, help="environment and weight seed")
-    p.set_defaults(func=demo)
+    p.set_defaults(func=cmd_demo)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except (ValueError, OSError, RuntimeError) as e:  # a request that cannot be met: one line, like a bad value
+        print(f"lambert-tutorial {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except ArithmeticError as e:  # a run that went wrong numerically
+        print(f"lambert-tutorial {args.command}: error: {e}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -47,13 +47,14 @@ class MaskConfig:
 class ModelConfig:
     """Which agent, and the sizes of its parts."""
 
-    name: str = "lambert"  # lambert | lambert-noml | cnn-gru (the paper's three comparison models)
+    name: str = "lambert"  # one of MODELS
     bert: BertConfig = field(default_factory=BertConfig)  # lambert and lambert-noml
     cnn_gru: CnnGruConfig = field(default_factory=CnnGruConfig)  # cnn-gru
     heads: HeadsConfig = field(default_factory=HeadsConfig)  # all three: the same actor-critic heads
 
 
 SETTINGS = ("scratch", "multitask", "transfer")
+MODELS = ("lambert", "lambert-noml", "cnn-gru")  # the paper's three comparison models (Fig. 3)
 
 
 @dataclass

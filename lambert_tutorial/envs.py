@@ -162,8 +162,9 @@ def make_vector_env(env_ids: Sequence[str], n_envs: int, asynchronous: bool = Fa
 
 
 class Episode(NamedTuple):
-    """A finished episode: which task, its mission, its return and its length."""
+    """A finished episode: which env and task, its mission, its return and its length."""
 
+    env: int
     task: int
     mission: str
     ret: float
@@ -182,7 +183,7 @@ class EpisodeTracker:
         """Add one step; `missions` are those the agent acted on (before any reset)."""
         self.returns += rewards
         self.lengths += 1
-        finished = [Episode(int(task_of[i]), missions[i], float(self.returns[i]), int(self.lengths[i]))
+        finished = [Episode(int(i), int(task_of[i]), missions[i], float(self.returns[i]), int(self.lengths[i]))
                     for i in np.flatnonzero(dones)]
         self.returns[dones] = 0.0
         self.lengths[dones] = 0

@@ -12,7 +12,7 @@ import torch
 from tqdm.auto import tqdm
 
 from lambert_tutorial.agents import VARIANTS, make_agent
-from lambert_tutorial.config import ExperimentConfig, preset_config, to_dict
+from lambert_tutorial.config import MODELS, ExperimentConfig, preset_config, to_dict
 from lambert_tutorial.envs import Episode, make_vector_env, task_name
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
@@ -26,11 +26,10 @@ from lambert_tutorial.tokenizer import Tokenizer
 BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "loss_ppo", "loss_mask", "entropy",
                 "value_loss", "approx_kl", "clip_frac")
 SWEEP_ORDER = ("multitask", "scratch", "transfer")  # transfer starts from the multitask runs
-MODELS = tuple(VARIANTS)
 SEEDS = (0, 1, 2)  # the paper's three seeds per model
 
 
-class RunError(Exception):
+class RunError(RuntimeError):
     """A run that cannot start as asked (missing transfer source, config mismatch)."""
 
 
@@ -67,9 +66,12 @@ def transfer_source(cfg: ExperimentConfig, out: Path) -> Path:
     return source
 
 
+RESUMABLE_CHANGES = ("total_steps", "device")  # a resumed run may be lengthened or moved to another device
+
+
 def check_resumable(run: Path, cfg: ExperimentConfig) -> None:
     """A run directory holding another config is refused, naming the differing fields."""
-    differences = config_differences(read_config(run), to_dict(cfg))
+    differences = [d for d in config_differences(read_config(run), to_dict(cfg)) if d not in RESUMABLE_CHANGES]
     if differences:
         raise RunError(f"{run} holds a run with a different config ({', '.join(differences)}); "
                        "use another --out or delete that directory")
@@ -84,8 +86,6 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
     if resuming:
         check_resumable(run, cfg)
     source = transfer_source(cfg, out) if cfg.setting == "transfer" and not resuming else None
-    if cfg.total_steps % cfg.steps_per_update:
-        raise ValueError(f"total_steps={cfg.total_steps} is not a multiple of {cfg.steps_per_update} steps per update")
 
     # --- build ---
     device = resolve_device(cfg.device)
@@ -107,20 +107,21 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         collector.restore(state["collector"])
         n_updates, wall_s = state["update"], state["wall_s"]
         log.truncate(n_updates)  # rows written after the last checkpoint are redone
+        write_config(run, to_dict(cfg))  # records a new total_steps or device
     else:
         if source is not None:  # transfer: the multitask weights, a fresh optimizer for the new task
             agent.load_state_dict(load_checkpoint(source)["agent"])
         write_config(run, to_dict(cfg))
         collector.reset(cfg.seed)
         n_updates, wall_s = 0, 0.0
-    total_updates = cfg.total_steps // cfg.steps_per_update
+    total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)  # whole updates only
     if n_updates >= total_updates:
         envs.close()
-        print(f"{run}: complete ({n_updates} updates, {cfg.total_steps:,} steps); nothing to do")
+        print(f"{run}: complete ({n_updates} updates, {n_updates * cfg.steps_per_update:,} steps); nothing to do")
         return run
 
     # --- train ---
-    bar = tqdm(total=cfg.total_steps, initial=n_updates * cfg.steps_per_update, unit="step", disable=not progress,
+    bar = tqdm(total=total_updates * cfg.steps_per_update, initial=n_updates * cfg.steps_per_update, unit="step", disable=not progress,
                desc=f"{cfg.setting}/{cfg.model.name}/seed{cfg.seed}", dynamic_ncols=True)
     try:
         while n_updates < total_updates:

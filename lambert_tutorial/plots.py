@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -11,16 +10,17 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-MODELS = ("lambert", "lambert-noml", "cnn-gru")
+from lambert_tutorial.config import MODELS, SETTINGS
+from lambert_tutorial.envs import VERB_PHRASES
+from lambert_tutorial.runlog import atomic_write
+
 MODEL_COLORS = {"lambert": "tab:red", "lambert-noml": "tab:blue", "cnn-gru": "tab:green"}
 MODEL_LABELS = {"lambert": "lamBERT (prop.)", "lambert-noml": "lamBERT (w/o ML)", "cnn-gru": "CNN+GRU"}
-SETTINGS = ("scratch", "multitask", "transfer")
 SETTING_TITLES = {
     "scratch": "(a) From scratch: GoToObject",
     "multitask": "(b) Multitask: Fetch + GoToDoor",
     "transfer": "(c) Transfer: GoToObject",
 }
-VERB_PHRASES = ("go to the", "get a", "go get a", "fetch a", "go fetch a", "you must fetch a")
 
 Curve = tuple[np.ndarray, np.ndarray]
 
@@ -129,19 +129,9 @@ def reward_per_mission(results: Mapping[str, list[Mapping[str, float]]], band: f
 
 
 def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
-    """Write fig atomically (same-directory temp file, then os.replace); format from the extension."""
+    """Write fig atomically (never a half-written image); format from the extension."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fmt = path.suffix.lstrip(".").lower() or "png"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format=fmt, dpi=120, bbox_inches="tight")
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a figure should be readable like any other file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda f: fig.savefig(f, format=fmt, dpi=120, bbox_inches="tight"))
     return path

@@ -51,7 +51,7 @@ class RolloutCollector:
         """All envs' observations tokenized in one batch, on the agent's device."""
         return self.tokenizer.encode(obs["image"], obs["mission"]).to(self.device)
 
-    @torch.inference_mode()
+    @torch.no_grad()  # not inference_mode: the stored tensors feed autograd in the update
     def collect(self, n_steps: int) -> tuple[Rollout, list[Episode]]:
         """Act for T = `n_steps` steps in every env; returns the rollout and the episodes that finished."""
         n = self.envs.num_envs

@@ -25,7 +25,7 @@ class CheckpointError(RuntimeError):
     """A checkpoint file that exists but cannot be loaded safely."""
 
 
-def _atomic_write(path: Path, write: Callable[[Any], None]) -> None:
+def atomic_write(path: Path, write: Callable[[Any], None]) -> None:
     """Write via a same-directory temp file + fsync + os.replace; never leave a partial file."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
@@ -109,14 +109,14 @@ class RunLog:
         writer = csv.DictWriter(buf, self.columns, restval="", extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
-        _atomic_write(self.path, lambda f: f.write(buf.getvalue().encode("utf-8")))
+        atomic_write(self.path, lambda f: f.write(buf.getvalue().encode("utf-8")))
 
 
 def save_checkpoint(path: Path, state: dict) -> None:
     """torch.save `state` atomically: a kill leaves the old or the new file, never a partial one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(path, lambda f: torch.save(state, f))
+    atomic_write(path, lambda f: torch.save(state, f))
 
 
 def load_checkpoint(path: Path) -> dict:
@@ -210,15 +210,20 @@ def set_generator_state(g: np.random.Generator, state: dict) -> None:
     g.bit_generator.state = _decode(state)
 
 
-def write_config(run_dir: Path, config: dict) -> None:
-    """Write run_dir/config.json atomically with sorted keys and indent 2."""
-    path = Path(run_dir) / CONFIG_NAME
+def write_json(path: Path, data: dict) -> None:
+    """Write a JSON file atomically with sorted keys and indent 2."""
+    path = Path(path)
     try:
-        text = json.dumps(config, sort_keys=True, indent=2) + "\n"
+        text = json.dumps(data, sort_keys=True, indent=2) + "\n"
     except (TypeError, ValueError) as e:
-        raise TypeError(f"config for {path} is not JSON-serialisable: {e}") from e
+        raise TypeError(f"data for {path} is not JSON-serialisable: {e}") from e
     path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+    atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+
+
+def write_config(run_dir: Path, config: dict) -> None:
+    """Write run_dir/config.json."""
+    write_json(Path(run_dir) / CONFIG_NAME, config)
 
 
 def read_config(run_dir: Path) -> dict:

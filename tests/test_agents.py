@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from lambert_tutorial.agents import VARIANTS, CnnGruAgent, LambertAgent, count_parameters, make_agent
-from lambert_tutorial.config import ModelConfig
+from lambert_tutorial.config import MODELS, ModelConfig
 from lambert_tutorial.tokenizer import Tokenizer
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -41,6 +41,10 @@ def test_lambert_and_noml_are_the_same_network(tokenizer):
     assert type(a) is type(b) is LambertAgent
     assert [(n, p.shape) for n, p in a.named_parameters()] == [(n, p.shape) for n, p in b.named_parameters()]
     assert isinstance(make_agent(ModelConfig(name="cnn-gru"), tokenizer), CnnGruAgent)
+
+
+def test_every_model_of_the_config_has_a_variant():
+    assert tuple(VARIANTS) == MODELS
 
 
 def test_unknown_model_is_named(tokenizer):

@@ -1,9 +1,20 @@
+import csv
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+import torch
 
 from lambert_tutorial.cli import main
+from lambert_tutorial.config import quick
+from lambert_tutorial.experiments import train
+
+
+def read_log(run: Path) -> list[dict]:
+    with open(run / "log.csv", newline="") as f:
+        return list(csv.DictReader(f))
 
 
 def test_demo_tokenizes_a_real_observation_and_runs_every_agent(capsys):
@@ -15,13 +26,124 @@ def test_demo_tokenizes_a_real_observation_and_runs_every_agent(capsys):
         assert f"{name}: " in out
 
 
-def test_module_entry_point_has_help():
-    result = subprocess.run([sys.executable, "-m", "lambert_tutorial", "--help"], capture_output=True, text=True)
-    assert result.returncode == 0 and "demo" in result.stdout
+@pytest.mark.parametrize("command", ["train", "reproduce", "evaluate", "figures", "demo"])
+def test_every_command_has_help(command):
+    result = subprocess.run([sys.executable, "-m", "lambert_tutorial", command, "--help"],
+                            capture_output=True, text=True)
+    assert result.returncode == 0 and "usage: lambert-tutorial" in result.stdout
 
 
-def test_bad_env_is_a_usage_error(capsys):
+@pytest.mark.parametrize("model", ["lambert", "lambert-noml", "cnn-gru"])
+def test_train_quick_writes_the_run_and_a_second_call_says_complete(model, tmp_path, capsys):
+    args = ["train", "--setting", "multitask", "--model", model, "--preset", "quick", "--out", str(tmp_path)]
+    assert main(args) == 0
+    run = tmp_path / "multitask" / model / "seed0"
+    assert {p.name for p in run.iterdir()} == {"config.json", "log.csv", "checkpoint.pt"}
+    rows = read_log(run)
+    assert [r["update"] for r in rows] == ["1", "2"] and rows[-1]["step"] == "128"
+    for column in ("return_mean", "episodes", "fps", "wall_s", "loss_ppo", "loss_mask", "entropy", "value_loss",
+                   "approx_kl", "return_mean/Fetch-5x5-N2", "return_mean/GoToDoor-5x5"):
+        assert column in rows[0]
+    assert (rows[0]["loss_mask"] != "") == (model == "lambert")  # only lamBERT has a mask loss
+    assert json.loads((run / "config.json").read_text())["model"]["name"] == model
+    capsys.readouterr()
+    assert main(args) == 0
+    assert "complete" in capsys.readouterr().out
+    assert len(read_log(run)) == 2
+
+
+def test_resume_after_an_interruption_continues_from_the_saved_update(tmp_path):
+    cfg = quick("scratch", "lambert")
+    cfg.total_steps = 4 * cfg.steps_per_update
+
+    def stop_after_two(row):
+        if row["update"] == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path, progress=False, on_update=stop_after_two)
+    run = tmp_path / "scratch" / "lambert" / "seed0"
+    assert [r["update"] for r in read_log(run)] == ["1", "2"]
+    seen = []
+    train(cfg, tmp_path, progress=False, on_update=lambda row: seen.append(row["update"]))
+    assert seen == [3, 4]
+    assert [r["update"] for r in read_log(run)] == ["1", "2", "3", "4"]
+    assert torch.load(run / "checkpoint.pt", weights_only=True)["update"] == 4
+
+
+def test_a_row_logged_after_the_last_checkpoint_is_not_duplicated(tmp_path):
+    cfg = quick("scratch", "cnn-gru")
+    run = train(cfg, tmp_path, progress=False)
+    with open(run / "log.csv", "a") as f:  # as if killed between writing row 3 and its checkpoint
+        f.write("3,192,0.5,1,1,1,0,,0,0,0,0,0.5\n")
+    cfg.total_steps = 3 * cfg.steps_per_update
+    train(cfg, tmp_path, progress=False)
+    rows = read_log(run)
+    assert [r["update"] for r in rows] == ["1", "2", "3"] and rows[2]["return_mean"] != "0.5"
+
+
+def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
+    assert main(["reproduce", "--preset", "quick", "--out", str(tmp_path), "--seeds", "0", "--episodes", "8"]) == 0
+    for setting in ("scratch", "multitask", "transfer"):
+        for model in ("lambert", "lambert-noml", "cnn-gru"):
+            assert (tmp_path / setting / model / "seed0" / "checkpoint.pt").exists()
+    per_mission = json.loads((tmp_path / "multitask" / "cnn-gru" / "seed0" / "per_mission.json").read_text())
+    assert per_mission["episodes"] >= 8
+    assert set(per_mission["per_phrase"]) <= {"go to the", "get a", "go get a", "fetch a", "go fetch a",
+                                              "you must fetch a"}
+    assert set(per_mission["per_task"]) == {"Fetch-5x5-N2", "GoToDoor-5x5"}
+    for name in ("reward_curves.png", "reward_per_mission.png"):
+        assert (tmp_path / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    run = tmp_path / "scratch" / "cnn-gru" / "seed0"
+    assert main(["evaluate", "--run", str(run), "--episodes", "4"]) == 0
+    assert "'go to the'" in capsys.readouterr().out
+    assert json.loads((run / "per_mission.json").read_text())["per_task"].keys() == {"GoToObject-6x6-N2"}
+    assert main(["figures", "--runs", str(tmp_path), "--out", str(tmp_path / "again")]) == 0
+    assert (tmp_path / "again" / "reward_curves.png").exists()
+
+
+def test_transfer_without_its_multitask_run_names_the_missing_path(tmp_path, capsys):
+    code = main(["train", "--setting", "transfer", "--model", "lambert", "--preset", "quick", "--out", str(tmp_path)])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert str(tmp_path / "multitask" / "lambert" / "seed0" / "checkpoint.pt") in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_run_directory_with_another_config_is_refused_naming_the_fields(tmp_path, capsys):
+    args = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main([a if a != "quick" else "starter" for a in args]) == 2
+    err = capsys.readouterr().err
+    assert "preset" in err and "rollout.n_envs" in err and "total_steps" not in err
+
+
+def test_a_finished_run_can_be_lengthened(tmp_path):
+    args = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
+    assert main(args) == 0
+    assert main(args + ["--steps", "256"]) == 0
+    assert len(read_log(tmp_path / "scratch" / "cnn-gru" / "seed0")) == 4
+
+
+@pytest.mark.parametrize("args, message", [
+    (["train", "--setting", "nowhere", "--model", "lambert", "--out", "{out}"], "invalid choice: 'nowhere'"),
+    (["train", "--setting", "scratch", "--model", "bert", "--out", "{out}"], "invalid choice: 'bert'"),
+    (["train", "--setting", "scratch", "--model", "lambert", "--steps", "-5", "--out", "{out}"],
+     "must be a positive integer, got -5"),
+    (["train", "--setting", "scratch", "--model", "lambert", "--preset", "huge", "--out", "{out}"],
+     "invalid choice: 'huge'"),
+    (["train", "--setting", "scratch", "--model", "lambert", "--env", "MiniGrid-Nope-v0", "--out", "{out}"],
+     "unknown MiniGrid environment id 'MiniGrid-Nope-v0'"),
+    (["evaluate", "--run", "{out}/missing"], "does not exist"),
+    (["figures", "--runs", "{out}/missing", "--out", "{out}/figs"], "does not exist"),
+    (["demo", "--env", "MiniGrid-Nope-v0"], "invalid choice: 'MiniGrid-Nope-v0'"),
+])
+def test_bad_values_give_one_line_and_exit_2_with_nothing_written(args, message, tmp_path, capsys):
+    out = tmp_path / "out"
     with pytest.raises(SystemExit) as exit_info:
-        main(["demo", "--env", "MiniGrid-Nope-v0"])
+        main([a.replace("{out}", str(out)) for a in args])
     assert exit_info.value.code == 2
-    assert "invalid choice: 'MiniGrid-Nope-v0'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+    assert not out.exists()

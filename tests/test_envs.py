@@ -125,9 +125,9 @@ def test_episode_tracker_reports_each_finished_episode_with_its_task():
     task_of = np.array([0, 1])
     assert tracker.update(np.array([0.0, 0.0]), np.array([False, False]), ["a", "b"], task_of) == []
     done = tracker.update(np.array([0.0, 0.7]), np.array([False, True]), ["a", "b"], task_of)
-    assert done == [(1, "b", 0.7, 2)]
+    assert done == [(1, 1, "b", 0.7, 2)]
     done = tracker.update(np.array([0.5, 0.0]), np.array([True, True]), ["a", "c"], task_of)
-    assert done == [(0, "a", 0.5, 3), (1, "c", 0.0, 1)]
+    assert done == [(0, 0, "a", 0.5, 3), (1, 1, "c", 0.0, 1)]
 
 
 def test_task_name():

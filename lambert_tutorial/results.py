@@ -1,0 +1,57 @@
+"""Reading finished runs back (log.csv, per_mission.json) into the arrays the figures take."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from lambert_tutorial.plots import reward_curves, reward_per_mission, save_figure
+
+RunCurves = dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]]
+
+
+def seed_dirs(runs: Path, setting: str) -> dict[str, list[Path]]:
+    """model -> its seed directories under RUNS/<setting>/."""
+    found: dict[str, list[Path]] = {}
+    for model_dir in sorted((Path(runs) / setting).glob("*")):
+        seeds = sorted(d for d in model_dir.glob("seed*") if (d / "log.csv").exists())
+        if seeds:
+            found[model_dir.name] = seeds
+    return found
+
+
+def read_curve(run: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(env steps, mean return) of one run, updates without a finished episode left out."""
+    with open(run / "log.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["return_mean"] not in ("", None)]
+    return np.array([float(r["step"]) for r in rows]), np.array([float(r["return_mean"]) for r in rows])
+
+
+def load_curves(runs: Path, settings=("scratch", "multitask", "transfer")) -> RunCurves:
+    """curves[setting][model] = one (steps, returns) per seed."""
+    return {s: {m: [read_curve(d) for d in dirs] for m, dirs in seed_dirs(runs, s).items()} for s in settings}
+
+
+def load_per_mission(runs: Path, setting: str = "multitask") -> dict[str, list[dict[str, float]]]:
+    """results[model] = one {verb phrase: mean reward} per seed that has been evaluated."""
+    results = {}
+    for model, dirs in seed_dirs(runs, setting).items():
+        files = [d / "per_mission.json" for d in dirs if (d / "per_mission.json").exists()]
+        per_seed = [{p: v["mean"] for p, v in json.loads(f.read_text())["per_phrase"].items()} for f in files]
+        if per_seed:
+            results[model] = per_seed
+    return results
+
+
+def make_figures(runs: Path, out: Path) -> list[Path]:
+    """reward_curves.png and reward_per_mission.png from every run under `runs`."""
+    runs, out = Path(runs), Path(out)
+    if not runs.is_dir():
+        raise FileNotFoundError(f"runs directory {runs} does not exist")
+    curves = {s: c for s, c in load_curves(runs).items() if c}
+    written = [save_figure(reward_curves(curves), out / "reward_curves.png")]
+    written.append(save_figure(reward_per_mission(load_per_mission(runs)), out / "reward_per_mission.png"))
+    return written

@@ -1,0 +1,118 @@
+import math
+
+import pytest
+import torch
+
+from lambert_tutorial.agents import VARIANTS, make_agent
+from lambert_tutorial.config import quick
+from lambert_tutorial.envs import make_vector_env
+from lambert_tutorial.ppo import PPOUpdate, clipped_surrogate, compute_gae
+from lambert_tutorial.rollout import RolloutCollector
+from lambert_tutorial.tokenizer import Tokenizer
+
+
+def test_gae_by_hand_with_a_termination_and_a_truncation():
+    # one env, 4 steps: the task ends at t=1 (termination), the time limit cuts the next episode at t=3
+    rewards = torch.tensor([[0.0], [1.0], [0.0], [0.0]])
+    values = torch.tensor([[1.0], [2.0], [3.0], [4.0]])
+    next_values = torch.tensor([[2.0], [99.0], [4.0], [10.0]])  # t=1: ignored (terminal); t=3: V(last obs) = 10
+    terminated = torch.tensor([[False], [True], [False], [False]])
+    truncated = torch.tensor([[False], [False], [False], [True]])
+    adv, ret = compute_gae(rewards, values, next_values, terminated, truncated, gamma=0.5, gae_lambda=0.5)
+    # deltas: 0 + .5*2 - 1 = 0;  1 - 2 = -1 (no bootstrap);  .5*4 - 3 = -1;  .5*10 - 4 = 1 (bootstrap at truncation)
+    # A3 = 1;  A2 = -1 + .25*A3 = -.75;  A1 = -1 (episode ended);  A0 = 0 + .25*A1 = -.25
+    torch.testing.assert_close(adv, torch.tensor([[-0.25], [-1.0], [-0.75], [1.0]]))
+    torch.testing.assert_close(ret, adv + values)
+
+
+def test_gae_treats_envs_independently():
+    rewards = torch.tensor([[0.0, 1.0], [1.0, 0.0]])
+    values = torch.zeros(2, 2)
+    next_values = torch.zeros(2, 2)
+    done = torch.tensor([[False, True], [True, False]])
+    adv, _ = compute_gae(rewards, values, next_values, done, torch.zeros_like(done), gamma=1.0, gae_lambda=1.0)
+    torch.testing.assert_close(adv, torch.tensor([[1.0, 1.0], [1.0, 0.0]]))
+
+
+def test_clipped_surrogate_on_toy_numbers():
+    old = torch.zeros(3)
+    new = torch.log(torch.tensor([1.5, 0.5, 1.1]))
+    adv = torch.tensor([1.0, 1.0, -1.0])
+    # min(1.5, 1.2) = 1.2;  min(.5, .8) = .5;  min(-1.1, -1.1) = -1.1;  mean .2, negated
+    torch.testing.assert_close(clipped_surrogate(new, old, adv, clip_eps=0.2), torch.tensor(-0.2))
+
+
+@pytest.fixture(scope="module")
+def rollout():
+    torch.manual_seed(0)
+    tokenizer = Tokenizer()
+    cfg = quick("multitask", "lambert")
+    agent = make_agent(cfg.model, tokenizer)
+    envs = make_vector_env(cfg.env_ids, 4)
+    collector = RolloutCollector(envs, tokenizer, agent, torch.device("cpu"))
+    collector.reset(0)
+    data, _ = collector.collect(16)
+    envs.close()
+    return data
+
+
+def one_step_gradients(model: str, rollout):
+    torch.manual_seed(1)
+    tokenizer = Tokenizer()
+    cfg = quick("multitask", model)
+    agent = make_agent(cfg.model, tokenizer)
+    update = PPOUpdate(agent, tokenizer, VARIANTS[model], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    samples = update.samples(rollout)
+    loss, terms = update.minibatch_loss(samples)
+    loss.backward()
+    return agent, samples, loss, terms
+
+
+def test_lambert_loss_is_mask_loss_plus_ppo_loss_and_trains_the_mlm_head(rollout):
+    agent, samples, loss, terms = one_step_gradients("lambert", rollout)
+    torch.testing.assert_close(loss, terms["loss_mask"] + terms["loss_ppo"])
+    assert terms["loss_mask"] > 0
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in agent.mlm_head.parameters())
+    assert (samples["labels"] != -100).any()
+
+
+def test_noml_sees_masked_inputs_but_its_mlm_head_gets_no_gradient(rollout):
+    agent, samples, loss, terms = one_step_gradients("lambert-noml", rollout)
+    assert "loss_mask" not in terms
+    torch.testing.assert_close(loss, terms["loss_ppo"])
+    assert all(p.grad is None for p in agent.mlm_head.parameters())
+    assert all(p.grad is not None for p in agent.encoder.parameters())
+    assert not torch.equal(samples["input_ids"], rollout.input_ids.flatten(0, 1))  # the inputs were masked
+
+
+def test_cnn_gru_sees_unmasked_inputs(rollout):
+    _, samples, _, terms = one_step_gradients("cnn-gru", rollout)
+    assert torch.equal(samples["input_ids"], rollout.input_ids.flatten(0, 1))
+    assert "loss_mask" not in terms and "labels" not in samples
+
+
+def test_d_copies_repeat_every_sample(rollout):
+    tokenizer = Tokenizer()
+    cfg = quick("multitask", "lambert")
+    cfg.mask.copies = 3
+    agent = make_agent(cfg.model, tokenizer)
+    update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    samples = update.samples(rollout)
+    n = rollout.actions.numel()
+    assert samples["input_ids"].shape == (3 * n, tokenizer.seq_len)
+    assert torch.equal(samples["actions"][0::3], rollout.actions.flatten())
+    assert torch.equal(samples["advantages"][1::3], samples["advantages"][2::3])
+
+
+def test_update_runs_k_epochs_and_reports_finite_terms(rollout):
+    tokenizer = Tokenizer()
+    cfg = quick("multitask", "lambert")
+    agent = make_agent(cfg.model, tokenizer)
+    before = [p.detach().clone() for p in agent.parameters()]
+    update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    terms = update(rollout, torch.device("cpu"))
+    assert set(terms) == {"loss_ppo", "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac"}
+    assert all(math.isfinite(v) for v in terms.values())
+    # 64 samples, minibatch 32, 2 epochs: 4 optimiser steps
+    assert update.optimizer.state[next(agent.parameters())]["step"].item() == 4
+    assert any(not torch.equal(a, b) for a, b in zip(before, agent.parameters()))
