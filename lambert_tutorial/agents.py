@@ -37,6 +37,7 @@ class AgentOutput:
     value: torch.Tensor  # (B,)
     mlm_logits: torch.Tensor | None = None  # (B, L, vocab)
     attentions: list[torch.Tensor] | None = None  # n_layers x (B, heads, L, L)
+    hidden: torch.Tensor | None = None  # (B, L, d) last layer; the update runs the MLM head on candidates only
 
 
 def _linear(in_dim: int, out_dim: int, gain: float) -> nn.Linear:
@@ -78,6 +79,7 @@ class LambertAgent(nn.Module):
             value=value,
             mlm_logits=self.mlm_head(hidden) if need_mlm else None,
             attentions=attentions if need_weights else None,
+            hidden=hidden,
         )
 
 

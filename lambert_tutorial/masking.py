@@ -55,7 +55,11 @@ def mask_tokens(
 
 
 def mask_loss(mlm_logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-    """L_ml (eq. 1): mean cross-entropy over candidates only; 0 when the batch has none."""
-    losses = F.cross_entropy(mlm_logits.flatten(0, 1), labels.flatten(), ignore_index=IGNORE_INDEX, reduction="sum")
+    """L_ml (eq. 1): mean cross-entropy over candidates only; 0 when the batch has none.
+
+    mlm_logits (..., vocab) and labels (...): every position (B, L) or only the candidates (C,).
+    """
+    losses = F.cross_entropy(mlm_logits.reshape(-1, mlm_logits.shape[-1]), labels.reshape(-1),
+                             ignore_index=IGNORE_INDEX, reduction="sum")
     n_candidates = (labels != IGNORE_INDEX).sum()
     return losses / n_candidates.clamp(min=1)

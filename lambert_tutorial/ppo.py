@@ -7,7 +7,7 @@ from torch import nn
 
 from lambert_tutorial.agents import Variant
 from lambert_tutorial.config import MaskConfig, PPOConfig
-from lambert_tutorial.masking import mask_loss, mask_tokens
+from lambert_tutorial.masking import IGNORE_INDEX, mask_loss, mask_tokens
 from lambert_tutorial.rollout import Rollout
 from lambert_tutorial.tokenizer import Tokenizer
 
@@ -78,7 +78,7 @@ class PPOUpdate:
     def minibatch_loss(self, mb: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """L for one minibatch and its terms."""
         tokens = self.tokenizer.from_ids(mb["input_ids"])
-        out = self.agent(tokens, need_mlm=self.variant.mask_loss)
+        out = self.agent(tokens)
         dist = torch.distributions.Categorical(logits=out.logits)
         new_log_probs = dist.log_prob(mb["actions"])
         advantages = mb["advantages"]
@@ -96,7 +96,8 @@ class PPOUpdate:
         }
         if not self.variant.mask_loss:
             return loss_ppo, terms
-        terms["loss_mask"] = mask_loss(out.mlm_logits, mb["labels"])
+        candidates = mb["labels"] != IGNORE_INDEX  # (B, L); about one per sequence, so predict only there
+        terms["loss_mask"] = mask_loss(self.agent.mlm_head(out.hidden[candidates]), mb["labels"][candidates])
         return terms["loss_mask"] + loss_ppo, terms  # eq. 4: L = L_ml + L_ppo
 
     def __call__(self, rollout: Rollout, device: torch.device) -> dict[str, float]:

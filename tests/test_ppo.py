@@ -116,3 +116,12 @@ def test_update_runs_k_epochs_and_reports_finite_terms(rollout):
     # 64 samples, minibatch 32, 2 epochs: 4 optimiser steps
     assert update.optimizer.state[next(agent.parameters())]["step"].item() == 4
     assert any(not torch.equal(a, b) for a, b in zip(before, agent.parameters()))
+
+
+def test_mask_loss_on_candidates_only_equals_the_loss_over_every_position(rollout):
+    from lambert_tutorial.masking import mask_loss
+
+    agent, samples, _, terms = one_step_gradients("lambert", rollout)
+    with torch.no_grad():
+        full = agent(Tokenizer().from_ids(samples["input_ids"]), need_mlm=True).mlm_logits  # (B, L, vocab)
+    torch.testing.assert_close(terms["loss_mask"].detach(), mask_loss(full, samples["labels"]))
