@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -33,6 +34,17 @@ def existing_dir(text: str) -> Path:
     path = Path(text)
     if not path.is_dir():
         raise argparse.ArgumentTypeError(f"directory {text!r} does not exist")
+    return path
+
+
+def writable_dir(text: str) -> Path:
+    """An output directory that exists or can be created: its nearest existing ancestor must be a directory."""
+    path = Path(text)
+    existing = next(p for p in (path, *path.parents) if p.exists())
+    if not existing.is_dir():
+        raise argparse.ArgumentTypeError(f"cannot write to {text!r}: {str(existing)!r} is a file, not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"cannot write to {text!r}: directory {str(existing)!r} is not writable")
     return path
 
 
@@ -89,6 +101,31 @@ def cmd_figures(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_summarize(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from lambert_tutorial.results import first_step_reaching, smoothed_curve
+
+    steps, smooth = smoothed_curve(args.run, args.window)
+    if len(steps) == 0:
+        print(f"{args.run}: no update has finished an episode yet")
+        return 0
+    print(f"{args.run}: mean return over the last {args.window} updates")
+    for i in np.unique(np.linspace(0, len(steps) - 1, min(10, len(steps))).astype(int)):
+        print(f"  step {steps[i]:>10,.0f}: {smooth[i]:.3f}")
+    first = first_step_reaching(args.run, args.level, args.window)
+    print(f"  first reaches {args.level}: " + (f"step {first:,.0f}" if first is not None else "not yet"))
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from lambert_tutorial.bench import run_bench
+
+    run_bench(args.out, args.device, args.preset, args.updates, args.repeats, args.rounds)
+    print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Tokenize one real observation and run the three (untrained) agents on it."""
     seed_everything(args.seed)
@@ -128,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", required=True, choices=MODELS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default="small", choices=list(PRESETS), help="quick | small | paper | starter")
-    p.add_argument("--out", type=Path, required=True, help="writes OUT/<setting>/<model>/seed<S>/")
+    p.add_argument("--out", type=writable_dir, required=True, help="writes OUT/<setting>/<model>/seed<S>/")
     p.add_argument("--steps", type=positive_int, help="override the preset's total env steps")
     p.add_argument("--env", type=env_id, help="override the setting's tasks with this one gymnasium id")
     add_common(p)
@@ -136,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = commands.add_parser("reproduce", help="every setting x model x seed of a preset, then the figures")
     p.add_argument("--preset", default="small", choices=list(PRESETS))
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=writable_dir, required=True)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--episodes", type=positive_int, default=300, help="evaluation episodes per multitask run")
     add_common(p)
@@ -150,8 +187,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = commands.add_parser("figures", help="reward_curves.png and reward_per_mission.png from runs")
     p.add_argument("--runs", type=existing_dir, required=True, help="the --out of train / reproduce")
-    p.add_argument("--out", type=Path, required=True, help="directory for the figures")
+    p.add_argument("--out", type=writable_dir, required=True, help="directory for the figures")
     p.set_defaults(func=cmd_figures)
+
+    p = commands.add_parser("summarize", help="a run's smoothed return curve and when it first reaches a level")
+    p.add_argument("--run", type=existing_dir, required=True, help="a run directory (holding log.csv)")
+    p.add_argument("--level", type=float, default=0.8, help="return level to report (default 0.8)")
+    p.add_argument("--window", type=positive_int, default=5, help="updates averaged (default 5)")
+    p.set_defaults(func=cmd_summarize)
+
+    p = commands.add_parser("bench", help="throughput: update, inference, training; side by side with torch-ac")
+    p.add_argument("--out", type=Path, default=Path("bench.json"), help="where to write the figures (JSON)")
+    p.add_argument("--preset", default="small", choices=list(PRESETS), help="sizes for (a)-(c) (default: small)")
+    p.add_argument("--updates", type=positive_int, default=2, help="updates timed per training measurement")
+    p.add_argument("--repeats", type=positive_int, default=5, help="repeats of the update/inference timings")
+    p.add_argument("--rounds", type=positive_int, default=3, help="A/B rounds against torch-ac")
+    add_common(p)
+    p.set_defaults(func=cmd_bench)
 
     p = commands.add_parser("demo", help="tokenize a real MiniGrid observation and run the three agents on it")
     p.add_argument("--env", default=GOTO_OBJECT, choices=[GOTO_OBJECT, GOTO_DOOR, FETCH], help="gymnasium id")

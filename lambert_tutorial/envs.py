@@ -74,7 +74,8 @@ def make_env(env_id: str, render_mode: str | None = None) -> gym.Env:
     """One MiniGrid task by its gymnasium id, observing image + mission."""
     if not env_id.startswith("MiniGrid-") or env_id not in gym.registry:
         raise ValueError(f"unknown MiniGrid environment id {env_id!r}")
-    return ImageAndMission(gym.make(env_id, render_mode=render_mode))
+    # the passive env checker only warns about API misuse, and costs time on every step
+    return ImageAndMission(gym.make(env_id, render_mode=render_mode, disable_env_checker=True))
 
 
 def episode_seed(seed: int, env_index: int, episode: int) -> int:
@@ -129,10 +130,11 @@ class TaskVectorEnv:
         done = terminated | truncated
         final_obs = obs
         if done.any():
+            seeds: list[int | None] = [None] * self.num_envs  # only the finished envs are reset
             for i in np.flatnonzero(done):
                 self.episodes[i] += 1
                 self.actions[i] = []
-            seeds = [episode_seed(self.seed, i, k) for i, k in enumerate(self.episodes)]
+                seeds[i] = episode_seed(self.seed, i, self.episodes[i])
             obs, _ = self.envs.reset(seed=seeds, options={"reset_mask": done})
         return Step(obs, rewards, terminated, truncated, final_obs)
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+import sys
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -13,9 +15,10 @@ from tqdm.auto import tqdm
 
 from lambert_tutorial.agents import VARIANTS, make_agent
 from lambert_tutorial.config import MODELS, ExperimentConfig, preset_config, to_dict
-from lambert_tutorial.envs import Episode, make_vector_env, task_name
+from lambert_tutorial.envs import Episode, make_env, make_vector_env, task_name
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
+from lambert_tutorial.runlock import RunError, RunLock
 from lambert_tutorial.runlog import (
     RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
     write_config,
@@ -27,10 +30,6 @@ BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "l
                 "value_loss", "approx_kl", "clip_frac")
 SWEEP_ORDER = ("multitask", "scratch", "transfer")  # transfer starts from the multitask runs
 SEEDS = (0, 1, 2)  # the paper's three seeds per model
-
-
-class RunError(RuntimeError):
-    """A run that cannot start as asked (missing transfer source, config mismatch)."""
 
 
 def run_dir(out: Path, setting: str, model: str, seed: int) -> Path:
@@ -77,80 +76,122 @@ def check_resumable(run: Path, cfg: ExperimentConfig) -> None:
                        "use another --out or delete that directory")
 
 
+def env_missions(env_id: str) -> list[str]:
+    """Every mission an environment can give, from its MiniGrid mission space."""
+    env = make_env(env_id)
+    space = env.unwrapped.observation_space["mission"]
+    env.close()
+    return [space.mission_func(*p) for p in itertools.product(*(space.ordered_placeholders or []))]
+
+
+def check_config(cfg: ExperimentConfig, tokenizer: Tokenizer) -> None:
+    """Refuse, before anything is written, values that would otherwise fail mid-run: ValueError naming them."""
+    if not 0 <= cfg.seed < 2**32:
+        raise ValueError(f"seed must be an integer from 0 to 2**32 - 1 (numpy's seed range), got {cfg.seed}")
+    for env_id in cfg.env_ids:
+        for mission in env_missions(env_id):
+            try:
+                tokenizer.word_ids(mission)
+            except ValueError as e:
+                raise ValueError(f"{env_id} cannot be tokenized ({e}); the vocabulary holds the words of "
+                                 "GoToObject, GoToDoor and Fetch missions") from None
+
+
+def prepare(cfg: ExperimentConfig, out: Path, run: Path) -> tuple[bool, Path | None]:
+    """Whether the run resumes, and a new transfer run's source; RunError for a run that cannot start."""
+    resuming = (run / "checkpoint.pt").exists()
+    if resuming:
+        check_resumable(run, cfg)
+    source = transfer_source(cfg, out) if cfg.setting == "transfer" and not resuming else None
+    return resuming, source
+
+
+def run_state(update: PPOUpdate, collector: RolloutCollector) -> dict:
+    """What a resumed run needs to continue bit for bit: weights, Adam, every RNG, the envs mid-episode."""
+    return {"agent": update.agent.state_dict(), "optimizer": update.optimizer.state_dict(),
+            "rng": capture_rng(), "mask_rng": update.generator.get_state(), "collector": collector.state(),
+            "threads": torch.get_num_threads()}
+
+
+def restore_run_state(state: dict, update: PPOUpdate, collector: RolloutCollector) -> None:
+    """Inverse of run_state."""
+    update.agent.load_state_dict(state["agent"])
+    update.optimizer.load_state_dict(state["optimizer"])
+    restore_rng(state["rng"])
+    update.generator.set_state(state["mask_rng"])
+    collector.restore(state["collector"])
+    saved, now = state.get("threads"), torch.get_num_threads()
+    if saved is not None and saved != now:  # float sums split across threads differently
+        print(f"note: this run was trained with {saved} torch threads and resumes with {now}; it continues "
+              f"correctly but not bit-identically (set OMP_NUM_THREADS={saved} for that)", file=sys.stderr)
+
+
 def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
           on_update: Callable[[dict], None] | None = None) -> Path:
     """Train one run to `cfg.total_steps`, resuming from its checkpoint; returns the run directory."""
     run = run_dir(out, cfg.setting, cfg.model.name, cfg.seed)
     ckpt_path = run / "checkpoint.pt"
-    resuming = ckpt_path.exists()
-    if resuming:
-        check_resumable(run, cfg)
-    source = transfer_source(cfg, out) if cfg.setting == "transfer" and not resuming else None
-
-    # --- build ---
+    tokenizer = Tokenizer()
+    check_config(cfg, tokenizer)  # bad values are refused before anything is written
     device = resolve_device(cfg.device)
     generator = seed_everything(cfg.seed)
-    tokenizer = Tokenizer()
-    agent = make_agent(cfg.model, tokenizer).to(device)
-    update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator)
-    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, cfg.rollout.asynchronous)
-    collector = RolloutCollector(envs, tokenizer, agent, device)
-    log = RunLog(run / "log.csv", log_columns(cfg))
+    prepare(cfg, out, run)
+    with RunLock(run):
+        resuming, source = prepare(cfg, out, run)  # again: another train may have written here before we locked
+        # --- build ---
+        agent = make_agent(cfg.model, tokenizer).to(device)
+        update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator)
+        envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, cfg.rollout.asynchronous)
+        collector = RolloutCollector(envs, tokenizer, agent, device)
+        log = RunLog(run / "log.csv", log_columns(cfg))
 
-    # --- start or resume ---
-    if resuming:
-        state = load_checkpoint(ckpt_path)
-        agent.load_state_dict(state["agent"])
-        update.optimizer.load_state_dict(state["optimizer"])
-        restore_rng(state["rng"])
-        generator.set_state(state["mask_rng"])
-        collector.restore(state["collector"])
-        n_updates, wall_s = state["update"], state["wall_s"]
-        log.truncate(n_updates)  # rows written after the last checkpoint are redone
-        write_config(run, to_dict(cfg))  # records a new total_steps or device
-    else:
-        if source is not None:  # transfer: the multitask weights, a fresh optimizer for the new task
-            agent.load_state_dict(load_checkpoint(source)["agent"])
-        write_config(run, to_dict(cfg))
-        collector.reset(cfg.seed)
-        n_updates, wall_s = 0, 0.0
-    total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)  # whole updates only
-    if n_updates >= total_updates:
-        envs.close()
-        print(f"{run}: complete ({n_updates} updates, {n_updates * cfg.steps_per_update:,} steps); nothing to do")
-        return run
+        # --- start or resume ---
+        if resuming:
+            state = load_checkpoint(ckpt_path)
+            restore_run_state(state, update, collector)
+            n_updates, wall_s = state["update"], state["wall_s"]
+        else:
+            if source is not None:  # transfer: the multitask weights, a fresh optimizer for the new task
+                agent.load_state_dict(load_checkpoint(source)["agent"])
+            collector.reset(cfg.seed)
+            n_updates, wall_s = 0, 0.0
+        log.truncate(n_updates)  # rows logged after the last checkpoint (or before the first) are redone
+        write_config(run, to_dict(cfg))  # a resumed run records its new total_steps or device
+        total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)  # whole updates only
+        if n_updates >= total_updates:
+            envs.close()
+            print(f"{run}: complete ({n_updates} updates, {n_updates * cfg.steps_per_update:,} steps); nothing to do")
+            return run
 
-    # --- train ---
-    bar = tqdm(total=total_updates * cfg.steps_per_update, initial=n_updates * cfg.steps_per_update, unit="step", disable=not progress,
-               desc=f"{cfg.setting}/{cfg.model.name}/seed{cfg.seed}", dynamic_ncols=True)
-    try:
-        while n_updates < total_updates:
-            start = time.perf_counter()
-            rollout, episodes = collector.collect(cfg.rollout.n_steps)
-            terms = update(rollout, device)
-            for name, value in terms.items():
-                if not math.isfinite(value):
-                    raise FloatingPointError(f"{name} is {value} at update {n_updates + 1}; "
-                                             f"the last good checkpoint {ckpt_path} is kept")
-            elapsed = time.perf_counter() - start
-            n_updates += 1
-            wall_s += elapsed
-            row = {"update": n_updates, "step": n_updates * cfg.steps_per_update,
-                   "fps": cfg.steps_per_update / elapsed, "wall_s": wall_s,
-                   **episode_stats(episodes, cfg.env_ids), **terms}
-            log.append(row)
-            save_checkpoint(ckpt_path, {
-                "agent": agent.state_dict(), "optimizer": update.optimizer.state_dict(), "update": n_updates,
-                "step": row["step"], "complete": n_updates >= total_updates, "wall_s": wall_s,
-                "rng": capture_rng(), "mask_rng": generator.get_state(), "collector": collector.state(),
-            })
-            bar.update(cfg.steps_per_update)
-            bar.set_postfix(fps=f"{row['fps']:.0f}", ret=f"{row.get('return_mean', float('nan')):.2f}")
-            if on_update is not None:
-                on_update(row)
-    finally:
-        bar.close()
-        envs.close()
+        # --- train ---
+        bar = tqdm(total=total_updates * cfg.steps_per_update, initial=n_updates * cfg.steps_per_update,
+                   unit="step", disable=not progress, desc=f"{cfg.setting}/{cfg.model.name}/seed{cfg.seed}",
+                   dynamic_ncols=True)
+        try:
+            while n_updates < total_updates:
+                start = time.perf_counter()
+                rollout, episodes = collector.collect(cfg.rollout.n_steps)
+                try:
+                    terms = update(rollout, device)
+                except FloatingPointError as e:  # raised before anything is written: the last checkpoint stays
+                    raise FloatingPointError(f"{e} at update {n_updates + 1}; the last good checkpoint "
+                                             f"{ckpt_path} is kept") from None
+                elapsed = time.perf_counter() - start
+                n_updates += 1
+                wall_s += elapsed
+                row = {"update": n_updates, "step": n_updates * cfg.steps_per_update,
+                       "fps": cfg.steps_per_update / elapsed, "wall_s": wall_s,
+                       **episode_stats(episodes, cfg.env_ids), **terms}
+                log.append(row)
+                save_checkpoint(ckpt_path, {**run_state(update, collector), "update": n_updates, "step": row["step"],
+                                            "complete": n_updates >= total_updates, "wall_s": wall_s})
+                bar.update(cfg.steps_per_update)
+                bar.set_postfix(fps=f"{row['fps']:.0f}", ret=f"{row.get('return_mean', float('nan')):.2f}")
+                if on_update is not None:
+                    on_update(row)
+        finally:
+            bar.close()
+            envs.close()
     return run
 
 

@@ -1,7 +1,8 @@
-"""Figures of the paper (Fig. 3 reward curves, per-mission rewards) as pure array -> Figure functions."""
+"""The paper's result figures (Fig. 4 reward curves, Fig. 5 reward per instruction): pure arrays -> Figure."""
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -135,3 +136,10 @@ def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
     fmt = path.suffix.lstrip(".").lower() or "png"
     atomic_write(path, lambda f: fig.savefig(f, format=fmt, dpi=120, bbox_inches="tight"))
     return path
+
+
+def figure_png(fig: Figure, dpi: int = 72) -> bytes:
+    """The figure as PNG bytes (for an ipywidgets.Image)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -101,7 +103,7 @@ class PPOUpdate:
         return terms["loss_mask"] + loss_ppo, terms  # eq. 4: L = L_ml + L_ppo
 
     def __call__(self, rollout: Rollout, device: torch.device) -> dict[str, float]:
-        """Optimise L for K epochs over minibatches of B; returns the mean of each term."""
+        """Optimise L for K epochs over minibatches of B; the mean of each term (FloatingPointError if not finite)."""
         samples = {k: v.to(device) for k, v in self.samples(rollout).items()}
         n = len(samples["actions"])
         totals: dict[str, float] = {}
@@ -111,11 +113,15 @@ class PPOUpdate:
             for start in range(0, n, self.cfg.minibatch_size):
                 mb = {k: v[order[start:start + self.cfg.minibatch_size]] for k, v in samples.items()}
                 loss, terms = self.minibatch_loss(mb)
+                values = {k: v.item() for k, v in terms.items()}
+                for k, v in values.items():  # before the step, so that a NaN never reaches the weights
+                    if not math.isfinite(v):
+                        raise FloatingPointError(f"{k} is {v}")
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 nn.utils.clip_grad_norm_(self.agent.parameters(), self.cfg.max_grad_norm)
                 self.optimizer.step()
-                for k, v in terms.items():
-                    totals[k] = totals.get(k, 0.0) + v.item()
+                for k, v in values.items():
+                    totals[k] = totals.get(k, 0.0) + v
                 n_steps += 1
         return {k: v / n_steps for k, v in totals.items()}

@@ -55,3 +55,18 @@ def make_figures(runs: Path, out: Path) -> list[Path]:
     written = [save_figure(reward_curves(curves), out / "reward_curves.png")]
     written.append(save_figure(reward_per_mission(load_per_mission(runs)), out / "reward_per_mission.png"))
     return written
+
+
+def smoothed_curve(run: Path, window: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, mean return over the last `window` updates) of one run."""
+    steps, returns = read_curve(run)
+    kernel = np.ones(min(window, max(len(returns), 1)))
+    counts = np.convolve(np.ones_like(returns), kernel)[:len(returns)]
+    return steps, np.convolve(returns, kernel)[:len(returns)] / counts
+
+
+def first_step_reaching(run: Path, level: float, window: int = 5) -> float | None:
+    """The first env step at which the smoothed return reaches `level`, or None."""
+    steps, smooth = smoothed_curve(run, window)
+    reached = np.flatnonzero(smooth >= level)
+    return float(steps[reached[0]]) if len(reached) else None

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 CONFIG_NAME = "config.json"
+TEMP_SUFFIX = ".tmp-"  # atomic_write's temp files are ".<name>.tmp-<pid>"; a SIGKILL can leave one behind
 # Substrings of torch's weights_only refusals (as opposed to plain corruption).
 _UNSAFE_MARKERS = ("GLOBAL", "Can only create new object", "reduce for unrecognized")
 _DAMAGED = ("checkpoint {} is damaged (truncated or corrupt); delete it to restart the run "
@@ -28,7 +29,7 @@ class CheckpointError(RuntimeError):
 def atomic_write(path: Path, write: Callable[[Any], None]) -> None:
     """Write via a same-directory temp file + fsync + os.replace; never leave a partial file."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp = path.with_name(f".{path.name}{TEMP_SUFFIX}{os.getpid()}")
     try:
         with open(tmp, "wb") as f:
             write(f)

@@ -70,13 +70,19 @@ class Tokenizer:
     def encode(self, images: np.ndarray, missions: Sequence[str]) -> TokenBatch:
         """Tokenize a batch: images (B, 7, 7, 3) uint8 as MiniGrid gives them, B mission strings."""
         vision = self.vision_ids(images)  # (B, 98)
+        if isinstance(missions, str):  # len() of one string would count its characters
+            raise TypeError(f"missions must be a list of B strings, got the single string {missions!r}")
+        not_str = [m for m in missions if not isinstance(m, str)]
+        if not_str:
+            raise TypeError(f"missions must be strings, got {type(not_str[0]).__name__} {not_str[0]!r}")
         if len(missions) != len(vision):
             raise ValueError(f"got {len(vision)} images but {len(missions)} missions")
         ids = torch.full((len(vision), self.seq_len), self.pad_id, dtype=torch.long)
         ids[:, 0] = self.cls_id
         ids[:, 1:N_VISION + 1] = torch.from_numpy(vision)
         ids[:, N_VISION + 1] = self.sep_id
-        ids[:, self.language_start:] = torch.stack([self.language_row(m) for m in missions])
+        if len(missions):  # (an empty batch has no rows to stack)
+            ids[:, self.language_start:] = torch.stack([self.language_row(m) for m in missions])
         return self.from_ids(ids)
 
     def from_ids(self, input_ids: torch.Tensor) -> TokenBatch:
@@ -101,11 +107,9 @@ class Tokenizer:
         # MiniGrid indexes the view as [x, y]; transpose so token k = y * 7 + x reads like the picture.
         types = images[..., 0].transpose(0, 2, 1).reshape(len(images), N_CELLS)
         colors = images[..., 1].transpose(0, 2, 1).reshape(len(images), N_CELLS)
-        if types.max(initial=0) >= self.n_types or colors.max(initial=0) >= self.n_colors:
-            raise ValueError(
-                f"object index {types.max()} or color index {colors.max()} out of range "
-                f"(types 0..{self.n_types - 1}, colors 0..{self.n_colors - 1})"
-            )
+        for name, values, size, c in (("object", types, self.n_types, 0), ("color", colors, self.n_colors, 1)):
+            if values.max(initial=0) >= size:
+                raise ValueError(f"{name} index {values.max()} out of range 0..{size - 1} (in images[..., {c}])")
         color_ids = np.where(self._colorless[types], self.color_none_id, self.color_offset + colors)
         return np.concatenate([self.type_offset + types, color_ids], axis=1).astype(np.int64)
 

@@ -1,0 +1,166 @@
+"""`lambert-tutorial bench`: throughput of the update, of inference and of whole training, beside torch-ac."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import platform
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+
+from lambert_tutorial.agents import VARIANTS, make_agent
+from lambert_tutorial.config import MODELS, ExperimentConfig, preset_config
+from lambert_tutorial.envs import GOTO_DOOR, make_vector_env
+from lambert_tutorial.experiments import train
+from lambert_tutorial.ppo import PPOUpdate
+from lambert_tutorial.rollout import Rollout, RolloutCollector
+from lambert_tutorial.runlog import write_json
+from lambert_tutorial.runtime import resolve_device, seed_everything
+from lambert_tutorial.tokenizer import Tokenizer
+
+
+def summary(values: list[float]) -> dict[str, float]:
+    """Median, min and max of repeated measurements."""
+    return {"median": statistics.median(values), "min": min(values), "max": max(values), "n": len(values)}
+
+
+def timed(fn: Callable[[], object], repeats: int, per_call: int) -> list[float]:
+    """`per_call` items / seconds of each of `repeats` calls, after one warm-up call."""
+    fn()
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        rates.append(per_call / (time.perf_counter() - start))
+    return rates
+
+
+def real_rollout(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, device) -> Rollout:
+    """One rollout of the config's envs, so that benchmarks see real token sequences."""
+    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs)
+    collector = RolloutCollector(envs, tokenizer, agent, device)
+    collector.reset(cfg.seed)
+    rollout, _ = collector.collect(cfg.rollout.n_steps)
+    envs.close()
+    return rollout
+
+
+def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[str, dict]:
+    """(a) forward+backward+step samples/s at minibatch B; (b) inference samples/s at the rollout batch N."""
+    seed_everything(cfg.seed)
+    tokenizer = Tokenizer()
+    agent = make_agent(cfg.model, tokenizer).to(device)
+    update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    samples = {k: v.to(device) for k, v in update.samples(real_rollout(cfg, agent, tokenizer, device)).items()}
+    batch = {k: v[:cfg.ppo.minibatch_size] for k, v in samples.items()}
+
+    def train_step():
+        loss, _ = update.minibatch_loss(batch)
+        update.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        update.optimizer.step()
+
+    tokens = tokenizer.from_ids(samples["input_ids"][:cfg.rollout.n_envs])
+
+    def infer():
+        with torch.no_grad():
+            agent(tokens)
+
+    return {
+        "update_samples_per_s": summary(timed(train_step, repeats, cfg.ppo.minibatch_size)),
+        "inference_samples_per_s": summary(timed(infer, repeats * 4, cfg.rollout.n_envs)),
+    }
+
+
+def training_fps(cfg: ExperimentConfig, updates: int) -> list[float]:
+    """Env steps/s of each update of a fresh run (rollout + update, as `train` logs it)."""
+    cfg.total_steps = updates * cfg.steps_per_update
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory() as out:
+        train(cfg, Path(out), progress=False, on_update=rows.append)
+    return [row["fps"] for row in rows]
+
+
+def bench_end_to_end(preset: str, updates: int, device: str) -> dict[str, dict]:
+    """(c) whole training, multitask, for each model (K and D as in the preset)."""
+    results = {}
+    for model in MODELS:
+        cfg = preset_config(preset, "multitask", model, 0)
+        cfg.device = device
+        results[model] = summary(training_fps(cfg, updates))
+    return results
+
+
+def bench_versus_torch_ac(updates: int, rounds: int, device: str) -> dict:
+    """(d) our cnn-gru vs torch-ac, both rl-starter-files' settings on GoToDoor-5x5, alternating A/B."""
+    from lambert_tutorial.torchac_baseline import TorchAcRun
+
+    ours, theirs = [], []
+    baseline = TorchAcRun(GOTO_DOOR)
+    for _ in range(rounds):
+        cfg = preset_config("starter", "scratch", "cnn-gru", 1)
+        cfg.envs.scratch, cfg.device = (GOTO_DOOR,), device
+        ours += training_fps(cfg, updates)
+        theirs += baseline.fps(updates)
+    return {"ours_cnn_gru_fps": summary(ours), "torch_ac_fps": summary(theirs),
+            "ratio_of_medians": statistics.median(ours) / statistics.median(theirs)}
+
+
+def cpu_name() -> str:
+    """The CPU's model name (Linux), else what platform knows."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or platform.machine()
+
+
+def machine() -> dict:
+    gpu = torch.cuda.get_device_name() if torch.cuda.is_available() else None
+    return {"machine": platform.machine(), "processor": cpu_name(), "gpu": gpu,
+            "cpu_count": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__,
+            "threads": torch.get_num_threads()}
+
+
+def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: int = 2, repeats: int = 5,
+              rounds: int = 3, print_fn=print) -> dict:
+    """Every figure of the benchmark; writes `out` (bench.json) and prints a table."""
+    dev = resolve_device(device)
+    result = {**machine(), "device": str(dev), "preset": preset}
+    cfg = preset_config(preset, "multitask", "lambert", 0)
+    cfg.device = device
+    result["lambert"] = bench_lambert_kernels(cfg, repeats, dev)
+    result["end_to_end_env_steps_per_s"] = bench_end_to_end(preset, updates, device)
+    if importlib.util.find_spec("torch_ac") is None:
+        result["versus_torch_ac"] = "skipped: torch-ac is not installed (pip install -e '.[bench]')"
+    else:
+        result["versus_torch_ac"] = bench_versus_torch_ac(updates, rounds, device)
+    write_json(out, result)
+    for line in table(result):
+        print_fn(line)
+    return result
+
+
+def table(result: dict) -> list[str]:
+    """The benchmark as aligned text lines: median [min, max]."""
+    row = lambda name, s: f"{name:<48} {s['median']:>9,.0f}   [{s['min']:,.0f} – {s['max']:,.0f}]"
+    lines = [f"{result['processor']} x{result['cpu_count']}, torch {result['torch']}, {result['threads']} threads, "
+             f"device {result['device']}, preset {result['preset']}", f"{'measure':<48} {'median':>9}   [min – max]"]
+    lines.append(row("lamBERT update, samples/s (fwd+bwd+Adam)", result["lambert"]["update_samples_per_s"]))
+    lines.append(row("lamBERT inference, samples/s (rollout batch)", result["lambert"]["inference_samples_per_s"]))
+    for model, s in result["end_to_end_env_steps_per_s"].items():
+        lines.append(row(f"training env steps/s, multitask, {model}", s))
+    versus = result["versus_torch_ac"]
+    if isinstance(versus, str):
+        lines.append(f"versus torch-ac: {versus}")
+    else:
+        lines.append(row("GoToDoor-5x5, ours cnn-gru env steps/s", versus["ours_cnn_gru_fps"]))
+        lines.append(row("GoToDoor-5x5, torch-ac env steps/s", versus["torch_ac_fps"]))
+        lines.append(f"{'ratio ours / torch-ac (medians)':<48} {versus['ratio_of_medians']:>9.2f}")
+    return lines

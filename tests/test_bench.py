@@ -1,0 +1,26 @@
+import json
+
+from lambert_tutorial.bench import run_bench, summary, table
+
+
+def test_summary_is_median_min_max():
+    assert summary([3.0, 1.0, 2.0, 10.0]) == {"median": 2.5, "min": 1.0, "max": 10.0, "n": 4}
+
+
+def test_bench_runs_on_the_quick_preset_and_writes_json(tmp_path, monkeypatch):
+    import lambert_tutorial.bench as bench
+
+    calls = []
+    monkeypatch.setattr(bench, "bench_versus_torch_ac", lambda updates, rounds, device: calls.append(rounds) or {
+        "ours_cnn_gru_fps": summary([2.0]), "torch_ac_fps": summary([1.0]), "ratio_of_medians": 2.0})
+    lines = []
+    result = run_bench(tmp_path / "bench.json", device="cpu", preset="quick", updates=1, repeats=2, rounds=1,
+                       print_fn=lines.append)
+    saved = json.loads((tmp_path / "bench.json").read_text())
+    assert saved["device"] == "cpu" and saved["torch"] and saved["threads"] >= 1
+    assert saved["lambert"]["update_samples_per_s"]["n"] == 2
+    assert set(saved["end_to_end_env_steps_per_s"]) == {"lambert", "lambert-noml", "cnn-gru"}
+    assert all(s["median"] > 0 for s in saved["end_to_end_env_steps_per_s"].values())
+    if calls:  # torch-ac installed: the A/B comparison is in the table
+        assert any("ratio ours / torch-ac" in line for line in lines)
+    assert lines == table(result) and len(lines) >= 7

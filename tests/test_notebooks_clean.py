@@ -1,0 +1,56 @@
+"""Every committed notebook is executed top to bottom, holds no widget state, and follows the notebook habits."""
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
+NOTEBOOKS = sorted(p for p in NOTEBOOK_DIR.rglob("*.ipynb") if ".ipynb_checkpoints" not in p.parts)
+IDS = [p.relative_to(NOTEBOOK_DIR).as_posix() for p in NOTEBOOKS]
+READS_QUICK = re.compile(r"""os\.environ\.get\(\s*["']LAMBERT_QUICK["']""")
+ASSERT_LINE = re.compile(r"^\s*assert\b", re.MULTILINE)
+EXECUTE = "execute it top to bottom: LAMBERT_QUICK=1 jupyter nbconvert --to notebook --execute --inplace"
+
+
+def code_cells(path: Path) -> list[dict]:
+    return [c for c in json.loads(path.read_text(encoding="utf-8"))["cells"] if c["cell_type"] == "code"]
+
+
+def source(cell: dict) -> str:
+    return cell["source"] if isinstance(cell["source"], str) else "".join(cell["source"])
+
+
+def test_there_are_notebooks():
+    assert NOTEBOOKS, f"no notebooks under {NOTEBOOK_DIR}"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
+def test_executed_top_to_bottom(path):
+    counts = [c.get("execution_count") for c in code_cells(path)]
+    assert None not in counts, f"code cell {counts.index(None) + 1} of {path.name} was not run (or is empty); {EXECUTE}"
+    assert counts == list(range(1, len(counts) + 1)), f"{path.name} execution counts {counts}; {EXECUTE}"
+    errors = [i + 1 for i, c in enumerate(code_cells(path)) if any(o["output_type"] == "error" for o in c["outputs"])]
+    assert not errors, f"code cells {errors} of {path.name} ended in an error"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
+def test_no_widget_state(path):
+    notebook = json.loads(path.read_text(encoding="utf-8"))
+    assert "widgets" not in notebook.get("metadata", {}), f"{path.name} stores widget state; run pre-commit (nbstripout)"
+    cells = [i for i, c in enumerate(notebook["cells"]) if "widgets" in c.get("metadata", {})]
+    assert not cells, f"cells {cells} of {path.name} store widget state"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
+def test_first_code_cell_reads_quick_flag(path):
+    cells = code_cells(path)
+    assert cells and READS_QUICK.search(source(cells[0])), \
+        f'the first code cell of {path.name} must read LAMBERT_QUICK = os.environ.get("LAMBERT_QUICK", "0") == "1"'
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
+def test_has_asserts(path):
+    assert any(ASSERT_LINE.search(source(c)) for c in code_cells(path)), \
+        f"{path.name} has no assert: under pytest --nbval-lax its asserts are its test"

@@ -1,0 +1,414 @@
+"""Issue 6: killed runs resume bit for bit, checkpoints are safe, bad input and numerical faults are answered."""
+
+import csv
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from lambert_tutorial.cli import main
+from lambert_tutorial.config import quick
+from lambert_tutorial.experiments import train
+from lambert_tutorial.ppo import PPOUpdate
+from lambert_tutorial.runlog import load_checkpoint, save_checkpoint
+from lambert_tutorial.tokenizer import Tokenizer
+
+UPDATES = 5  # of the quick preset's 4 envs x 16 steps
+QUICK_TRAIN = ["train", "--setting", "scratch", "--model", "lambert", "--preset", "quick",
+               "--steps", str(UPDATES * 64)]
+RUN_FILES = {"config.json", "log.csv", "checkpoint.pt"}
+# A process that kills itself (SIGKILL: no cleanup runs) at one point of the training loop, then runs the CLI.
+DRIVER = textwrap.dedent("""
+    import io, os, signal, sys
+    import torch
+    from lambert_tutorial import cli, experiments, ppo
+
+    point, at, argv = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+    die = lambda: os.kill(os.getpid(), signal.SIGKILL)
+    if point == "mid-update":  # at the `at`-th minibatch since the process started, after some Adam steps
+        calls, real_loss = [0], ppo.PPOUpdate.minibatch_loss
+        def minibatch_loss(self, mb):
+            calls[0] += 1
+            if calls[0] == at:
+                die()
+            return real_loss(self, mb)
+        ppo.PPOUpdate.minibatch_loss = minibatch_loss
+    elif point == "before-checkpoint":  # update `at` is logged, its checkpoint not written
+        real_save = experiments.save_checkpoint
+        experiments.save_checkpoint = lambda path, state: die() if state["update"] == at else real_save(path, state)
+    elif point == "mid-write":  # half of update `at`'s checkpoint is on disk
+        real_torch_save = torch.save
+        def save(obj, f, *args, **kwargs):
+            if isinstance(obj, dict) and obj.get("update") == at:
+                buf = io.BytesIO()
+                real_torch_save(obj, buf)
+                f.write(buf.getvalue()[: len(buf.getvalue()) // 2])
+                f.flush()
+                os.fsync(f.fileno())
+                die()
+            real_torch_save(obj, f, *args, **kwargs)
+        torch.save = save
+    sys.exit(cli.main(argv))
+""")
+
+
+def pinned_env() -> dict:
+    """One thread everywhere: the thread count is part of what makes float results reproducible."""
+    return {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def cli_command(args: list[str], driver: Path | None = None) -> list[str]:
+    return ([sys.executable, str(driver)] if driver else [sys.executable, "-m", "lambert_tutorial"]) + args
+
+
+def run_cli(args: list[str], driver: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(cli_command(args, driver), capture_output=True, text=True, env=pinned_env(), timeout=120)
+
+
+def read_log(run: Path) -> list[dict]:
+    with open(run / "log.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def assert_same(a, b, where: str = "checkpoint") -> None:
+    """Nested dicts/lists of tensors and plain values are exactly equal (torch.equal for tensors)."""
+    assert type(a) is type(b), where
+    if isinstance(a, torch.Tensor):
+        assert a.dtype == b.dtype and torch.equal(a, b), where
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for k in a:
+            assert_same(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{where}[{i}]")
+    else:
+        assert a == b, where
+
+
+def test_a_run_killed_three_times_ends_bit_identical_to_an_uninterrupted_one(tmp_path):
+    with open(tmp_path / "reference.err", "w") as err:  # runs alongside the killed ones; the child keeps the file
+        reference = subprocess.Popen(cli_command(QUICK_TRAIN + ["--out", str(tmp_path / "reference")]),
+                                     stdout=subprocess.DEVNULL, stderr=err, env=pinned_env())
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER)
+    out = tmp_path / "killed"
+    run = out / "scratch" / "lambert" / "seed0"
+    args = QUICK_TRAIN + ["--out", str(out)]
+
+    # 1. update 1 logged, no checkpoint yet: the resume starts over and must not log update 1 twice
+    assert run_cli(["before-checkpoint", "1"] + args, driver).returncode == -signal.SIGKILL
+    assert not (run / "checkpoint.pt").exists() and [r["update"] for r in read_log(run)] == ["1"]
+    # 2. mid-update 3 (its 3rd of 4 minibatches): Adam has stepped, the checkpoint is still update 2's
+    assert run_cli(["mid-update", "11"] + args, driver).returncode == -signal.SIGKILL
+    assert load_checkpoint(run / "checkpoint.pt")["update"] == 2 and len(read_log(run)) == 2
+    # 3. half-way through writing update 4's checkpoint: update 3's stays whole, a temp file is left
+    assert run_cli(["mid-write", "4"] + args, driver).returncode == -signal.SIGKILL
+    assert load_checkpoint(run / "checkpoint.pt")["update"] == 3 and len(read_log(run)) == 4
+    assert [p.name for p in run.glob(".checkpoint.pt.tmp-*")] and (run / "lock").exists()
+    # 4. a plain re-run of the same command finishes it
+    resumed = run_cli(args)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "taking over the stale lock" in resumed.stderr
+    assert {p.name for p in run.iterdir()} == RUN_FILES  # lock and temp file gone
+
+    assert reference.wait(timeout=120) == 0, (tmp_path / "reference.err").read_text()
+    expected = load_checkpoint(tmp_path / "reference" / "scratch" / "lambert" / "seed0" / "checkpoint.pt")
+    final = load_checkpoint(run / "checkpoint.pt")
+    assert final["update"] == UPDATES and final["complete"]
+    for part in ("agent", "optimizer", "rng", "mask_rng", "collector"):
+        assert_same(final[part], expected[part], part)
+    rows, expected_rows = read_log(run), read_log(tmp_path / "reference" / "scratch" / "lambert" / "seed0")
+    assert [r["update"] for r in rows] == [str(u) for u in range(1, UPDATES + 1)]
+    timing = ("fps", "wall_s")
+    assert [{k: v for k, v in r.items() if k not in timing} for r in rows] == \
+           [{k: v for k, v in r.items() if k not in timing} for r in expected_rows]
+
+
+# --- numerical faults ---
+
+def poisoned_minibatch_loss(monkeypatch, term: str, value: float) -> dict:
+    """From update 2 on (minibatch 5: the quick preset has 4 per update), `term` is `value`; returns what it saw."""
+    seen, real = {"calls": 0}, PPOUpdate.minibatch_loss
+
+    def minibatch_loss(self, mb):
+        seen["calls"] += 1
+        loss, terms = real(self, mb)
+        if seen["calls"] == 5:
+            seen["checkpoint"] = Path(seen["run"], "checkpoint.pt").read_bytes()  # update 1's, the last good one
+            seen["weights"] = [p.detach().clone() for p in self.agent.parameters()]
+            seen["agent"] = self.agent
+        if seen["calls"] >= 5:
+            terms[term] = terms[term] * value
+            loss = loss + terms[term]
+        return loss, terms
+
+    monkeypatch.setattr(PPOUpdate, "minibatch_loss", minibatch_loss)
+    return seen
+
+
+@pytest.mark.parametrize("model, term, value, message", [
+    ("cnn-gru", "value_loss", float("nan"), "value_loss is nan at update 2"),
+    ("lambert", "loss_mask", float("inf"), "loss_mask is inf at update 2"),
+])
+def test_a_non_finite_loss_stops_the_run_naming_update_and_term_and_keeps_the_last_checkpoint(
+        model, term, value, message, tmp_path, monkeypatch, capsys):
+    run = tmp_path / "scratch" / model / "seed0"
+    seen = poisoned_minibatch_loss(monkeypatch, term, value)
+    seen["run"] = run
+    args = ["train", "--setting", "scratch", "--model", model, "--preset", "quick", "--out", str(tmp_path)]
+    assert main(args) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]  # tqdm's bar shares stderr
+    assert err == f"lambert-tutorial train: error: {message}; the last good checkpoint {run / 'checkpoint.pt'} is kept"
+    assert (run / "checkpoint.pt").read_bytes() == seen["checkpoint"]
+    assert all(torch.equal(p, q) for p, q in zip(seen["agent"].parameters(), seen["weights"]))  # no step taken
+    assert {p.name for p in run.iterdir()} == RUN_FILES and [r["update"] for r in read_log(run)] == ["1"]
+    monkeypatch.undo()  # the fault was in memory only: the run resumes from update 1's checkpoint
+    assert main(args) == 0 and [r["update"] for r in read_log(run)] == ["1", "2"]
+
+
+# --- checkpoints and run directories ---
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> Path:
+    """The --out of a finished quick cnn-gru scratch run (the fastest model); tests spoil copies of it."""
+    out = tmp_path_factory.mktemp("finished")
+    assert main(["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(out)]) == 0
+    return out
+
+
+def copy_of(finished: Path, tmp_path: Path) -> tuple[Path, Path]:
+    """A copy of the finished --out and its run directory."""
+    out = shutil.copytree(finished, tmp_path / "out")
+    return out, out / "scratch" / "cnn-gru" / "seed0"
+
+
+def files_of(directory: Path) -> dict[str, bytes]:
+    """Every file under a directory with its bytes: to show that nothing was written."""
+    return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def train_args(out: Path, *extra: str) -> list[str]:
+    return ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(out),
+            "--steps", "192", *extra]  # one more update than `finished` has: a resume would write
+
+
+def refused(args: list[str], capsys) -> str:
+    """Run the CLI, expect exit code 2 and one line on stderr; returns that line."""
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("lambert-tutorial"), err
+    return err
+
+
+def test_checkpoints_hold_only_tensors_and_plain_values_and_config_is_json(finished):
+    run = finished / "scratch" / "cnn-gru" / "seed0"
+    state = torch.load(run / "checkpoint.pt", weights_only=True)
+
+    def plain(value) -> bool:
+        if isinstance(value, dict):
+            return all(isinstance(k, (str, int)) and plain(v) for k, v in value.items())
+        if isinstance(value, (list, tuple)):
+            return all(plain(v) for v in value)
+        return value is None or isinstance(value, (torch.Tensor, bool, int, float, str))
+
+    assert plain(state) and {"agent", "optimizer", "rng", "mask_rng", "collector", "threads"} <= state.keys()
+    assert isinstance(state["mask_rng"], torch.Tensor) and isinstance(state["rng"]["torch"], torch.Tensor)
+
+
+@pytest.mark.parametrize("spoil, message", [
+    (lambda path: torch.save({"agent": {}, "payload": shutil.Error()}, path), "refused for safety"),
+    (lambda path: path.write_bytes(path.read_bytes()[:1000]), "damaged (truncated or corrupt); delete it"),
+])
+def test_an_unsafe_or_truncated_checkpoint_is_refused_naming_the_file(spoil, message, finished, tmp_path, capsys):
+    out, run = copy_of(finished, tmp_path)
+    spoil(run / "checkpoint.pt")
+    before = files_of(out)
+    err = refused(train_args(out), capsys)
+    assert message in err and str(run / "checkpoint.pt") in err
+    assert files_of(out) == before
+
+
+@pytest.mark.parametrize("move_to, option, fields", [
+    ("scratch/lambert/seed0", ["--model", "lambert"], ["model.name", "ppo.lr"]),
+    ("transfer/cnn-gru/seed0", ["--setting", "transfer"], ["setting"]),
+    ("scratch/cnn-gru/seed1", ["--seed", "1"], ["seed"]),
+    (None, ["--preset", "small"], ["preset", "rollout.n_envs"]),
+])
+def test_a_run_directory_of_another_config_is_refused_naming_the_fields(move_to, option, fields, finished, tmp_path,
+                                                                       capsys):
+    out, run = copy_of(finished, tmp_path)
+    if move_to:  # e.g. a directory renamed by hand: its path and its config.json disagree
+        shutil.move(run, out / move_to)
+        run = out / move_to
+    before = files_of(out)
+    err = refused(train_args(out, *option), capsys)
+    assert f"{run} holds a run with a different config" in err and "total_steps" not in err
+    assert all(field in err for field in fields), err
+    assert files_of(out) == before
+
+
+# --- the lock of a run directory in use ---
+
+def write_lock(run: Path, pid: int, host: str = socket.gethostname()) -> None:
+    (run / "lock").write_text(f'{{"pid": {pid}, "host": "{host}"}}')
+
+
+@pytest.mark.parametrize("host, message", [(socket.gethostname(), "in use by process {pid} (lock file"),
+                                           ("elsewhere", "in use by process {pid} on host elsewhere")])
+def test_a_second_train_on_a_run_in_use_is_refused_naming_the_directory_and_the_pid(host, message, finished,
+                                                                                     tmp_path, capsys):
+    out, run = copy_of(finished, tmp_path)
+    write_lock(run, os.getpid(), host)  # this test's own process: certainly alive
+    before = files_of(out)
+    err = refused(train_args(out), capsys)
+    assert str(run) in err and message.format(pid=os.getpid()) in err
+    assert files_of(out) == before  # the holder's lock is left alone
+
+
+def test_an_unreadable_lock_is_refused_saying_what_to_do(finished, tmp_path, capsys):
+    out, run = copy_of(finished, tmp_path)
+    (run / "lock").write_text("")  # e.g. written by another tool
+    assert "unreadable lock file" in refused(train_args(out), capsys)
+
+
+def test_a_stale_lock_of_a_dead_process_is_taken_over_with_a_notice(finished, tmp_path, capsys):
+    out, run = copy_of(finished, tmp_path)
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()  # reaped: its pid is free
+    write_lock(run, gone.pid)
+    cfg = quick("scratch", "cnn-gru")
+    cfg.total_steps = 192
+    held = []
+    train(cfg, out, progress=False, on_update=lambda row: held.append((run / "lock").read_text()))
+    assert f"{run}: taking over the stale lock of process {gone.pid}" in capsys.readouterr().err
+    assert f'"pid": {os.getpid()}' in held[0]  # held by this process while it trains
+    assert {p.name for p in run.iterdir()} == RUN_FILES and len(read_log(run)) == 3
+
+
+# --- bad values at the command line ---
+
+@pytest.mark.parametrize("bad", ["file", "file/sub"])
+@pytest.mark.parametrize("command", [
+    ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", "{bad}"],
+    ["reproduce", "--preset", "quick", "--seeds", "0", "--out", "{bad}"],
+    ["figures", "--runs", "{tmp}", "--out", "{bad}"],
+])
+def test_an_out_that_cannot_be_written_gives_one_line_and_exit_2_with_nothing_created(bad, command, tmp_path,
+                                                                                      capsys):
+    (tmp_path / "file").write_text("not a directory")
+    with pytest.raises(SystemExit) as exit_info:
+        main([a.replace("{bad}", str(tmp_path / bad)).replace("{tmp}", str(tmp_path)) for a in command])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out" in err and f"{tmp_path / 'file'}' is a file, not a directory" in err, err
+    assert files_of(tmp_path) == {"file": b"not a directory"}
+
+
+TRAIN = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", "{out}"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (TRAIN + ["--seed", "abc"], "argument --seed: invalid int value: 'abc'"),
+    (TRAIN + ["--seed", "1.5"], "argument --seed: invalid int value: '1.5'"),
+    (TRAIN + ["--steps", "0"], "argument --steps: must be a positive integer, got 0"),
+    (TRAIN + ["--steps", "many"], "argument --steps: invalid positive_int value: 'many'"),
+    (TRAIN + ["--device", "tpu"], "argument --device: invalid choice: 'tpu'"),
+    (TRAIN + ["--env", "CartPole-v1"], "unknown MiniGrid environment id 'CartPole-v1'"),
+    (TRAIN + ["--bogus", "1"], "unrecognized arguments: --bogus 1"),
+    (["train", "--model", "lambert", "--out", "{out}"], "the following arguments are required: --setting"),
+    (TRAIN[:-2], "the following arguments are required: --out"),
+    (["fly"], "invalid choice: 'fly'"),
+    ([], "the following arguments are required: command"),
+    (["reproduce", "--preset", "huge", "--out", "{out}"], "argument --preset: invalid choice: 'huge'"),
+    (["reproduce", "--seeds", "x", "--out", "{out}"], "argument --seeds: invalid int value: 'x'"),
+    (["reproduce", "--episodes", "0", "--out", "{out}"], "argument --episodes: must be a positive integer, got 0"),
+    (["evaluate", "--run", "{tmp}", "--episodes", "-1"], "argument --episodes: must be a positive integer, got -1"),
+    (["evaluate", "--run", "{tmp}", "--device", "gpu"], "argument --device: invalid choice: 'gpu'"),
+    (["evaluate"], "the following arguments are required: --run"),
+    (["figures", "--runs", "{tmp}"], "the following arguments are required: --out"),
+    (["demo", "--seed", "x"], "argument --seed: invalid int value: 'x'"),
+])
+def test_every_other_bad_cli_value_gives_one_line_and_exit_2_with_nothing_written(args, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_info:
+        main([a.replace("{out}", str(out)).replace("{tmp}", str(tmp_path)) for a in args])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, message", [
+    (TRAIN + ["--seed", "-1"], "seed must be an integer from 0 to 2**32 - 1 (numpy's seed range), got -1"),
+    (TRAIN + ["--seed", str(2**32)], f"got {2**32}"),
+    (TRAIN + ["--env", "MiniGrid-Empty-5x5-v0"],
+     "MiniGrid-Empty-5x5-v0 cannot be tokenized (unknown word 'goal' in mission 'get to the green goal square')"),
+    (["reproduce", "--preset", "quick", "--seeds", "-2", "--out", "{out}"], "got -2"),
+    pytest.param(TRAIN + ["--device", "cuda"], "device 'cuda' requested but torch sees no CUDA GPU",
+                 marks=pytest.mark.skipif(torch.cuda.is_available(), reason="a GPU is present")),
+])
+def test_values_only_train_can_check_are_refused_before_anything_is_written(args, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    err = refused([a.replace("{out}", str(out)) for a in args], capsys)
+    assert message in err and not out.exists()
+
+
+def test_evaluate_of_a_directory_without_a_checkpoint_names_it(tmp_path, capsys):
+    err = refused(["evaluate", "--run", str(tmp_path)], capsys)
+    assert str(tmp_path) in err and list(tmp_path.iterdir()) == []
+
+
+def test_transfer_needs_its_finished_multitask_checkpoint(tmp_path, capsys):
+    args = ["train", "--setting", "transfer", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
+    source = tmp_path / "multitask" / "cnn-gru" / "seed0" / "checkpoint.pt"
+    assert f"transfer needs the multitask run's checkpoint {source}, which does not exist" in refused(args, capsys)
+    assert list(tmp_path.iterdir()) == []
+    save_checkpoint(source, {"complete": False, "step": 64})
+    before = files_of(tmp_path)
+    assert f"the multitask run {source.parent} is not finished (step 64); resume it first" in refused(args, capsys)
+    assert files_of(tmp_path) == before
+
+
+# --- bad observations at the tokenizer ---
+
+def blank(batch: int = 1) -> np.ndarray:
+    image = np.zeros((batch, 7, 7, 3), np.uint8)
+    image[..., 0] = 1  # empty cells
+    return image
+
+
+def with_value(channel: int, value: int) -> np.ndarray:
+    image = blank()
+    image[0, 2, 3, channel] = value
+    return image
+
+
+@pytest.mark.parametrize("images, missions, error, message", [
+    (blank(), ["go to the golden ball"], ValueError, "unknown word 'golden' in mission 'go to the golden ball'"),
+    (blank(), ["[SEP]"], ValueError, "unknown word '[SEP]'"),  # token names are not words
+    (blank(), [""], ValueError, "mission is empty"),
+    (blank(), ["  "], ValueError, "mission is empty"),
+    (blank(), ["go fetch a red ball ball ball"], ValueError, "has 7 words, more than max_words=6"),
+    (blank(), [None], TypeError, "missions must be strings, got NoneType None"),
+    (blank(), "get a red key", TypeError, "a list of B strings, got the single string 'get a red key'"),
+    (blank(2), ["get a red key"], ValueError, "got 2 images but 1 missions"),
+    (blank()[:, :6], ["get a red key"], ValueError, "shape (B, 7, 7, 3) and dtype uint8, got shape (1, 6, 7, 3)"),
+    (blank()[0], ["get a red key"], ValueError, "got shape (7, 7, 3)"),
+    (blank().astype(np.float32), ["get a red key"], ValueError, "got shape (1, 7, 7, 3) and dtype float32"),
+    (with_value(0, 11), ["get a red key"], ValueError, "object index 11 out of range 0..10 (in images[..., 0])"),
+    (with_value(1, 6), ["get a red key"], ValueError, "color index 6 out of range 0..5 (in images[..., 1])"),
+])
+def test_a_bad_observation_is_refused_naming_the_bad_value(images, missions, error, message):
+    with pytest.raises(error) as info:
+        Tokenizer().encode(images, missions)
+    assert message in str(info.value)
