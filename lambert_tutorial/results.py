@@ -1,4 +1,4 @@
-"""Reading finished runs back (log.csv, per_mission.json) into the arrays the figures take."""
+"""Reading finished runs back (log.csv, per_mission.json, checkpoints) into the figures."""
 
 from __future__ import annotations
 
@@ -8,6 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from lambert_tutorial.attention_plots import attention_figure
+from lambert_tutorial.envs import FETCH, GOTO_DOOR
+from lambert_tutorial.explorer import load_agent, record_episode
 from lambert_tutorial.plots import reward_curves, reward_per_mission, save_figure
 
 RunCurves = dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]]
@@ -46,14 +49,35 @@ def load_per_mission(runs: Path, setting: str = "multitask") -> dict[str, list[d
     return results
 
 
+# The paper's Fig. 6 cases: one episode of each multitask task with a fixed mission (its first steps at most).
+ATTENTION_STEPS = 40  # a trained agent finishes in ~10 steps; an untrained one would wander to the time limit
+ATTENTION_CASES = {"attention_gotodoor.png": (GOTO_DOOR, "go to the green door"),
+                   "attention_fetch.png": (FETCH, "fetch a yellow ball")}
+
+
+def attention_figures(run: Path, out: Path) -> list[Path]:
+    """Layer-2 [CLS] attention along one episode of each multitask task, with the run's final lamBERT."""
+    agent, tokenizer = load_agent(run)
+    written = []
+    for name, (env_id, mission) in ATTENTION_CASES.items():
+        rec = record_episode(agent, tokenizer, env_id, seed=0, mission=mission, max_steps=ATTENTION_STEPS)
+        fig = attention_figure(rec.frames, rec.cls_rows, rec.words, layer=1, view_boxes=rec.view_boxes,
+                               title=f"{mission!r}: [CLS] attention of layer 2, one color per head")
+        written.append(save_figure(fig, out / name))
+    return written
+
+
 def make_figures(runs: Path, out: Path) -> list[Path]:
-    """reward_curves.png and reward_per_mission.png from every run under `runs`."""
+    """reward_curves.png, reward_per_mission.png and, given a multitask lamBERT run, the attention figures."""
     runs, out = Path(runs), Path(out)
     if not runs.is_dir():
         raise FileNotFoundError(f"runs directory {runs} does not exist")
     curves = {s: c for s, c in load_curves(runs).items() if c}
     written = [save_figure(reward_curves(curves), out / "reward_curves.png")]
     written.append(save_figure(reward_per_mission(load_per_mission(runs)), out / "reward_per_mission.png"))
+    lambert_runs = seed_dirs(runs, "multitask").get("lambert", [])
+    if lambert_runs and (lambert_runs[0] / "checkpoint.pt").exists():
+        written += attention_figures(lambert_runs[0], out)
     return written
 
 

@@ -92,7 +92,7 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert set(per_mission["per_phrase"]) <= {"go to the", "get a", "go get a", "fetch a", "go fetch a",
                                               "you must fetch a"}
     assert set(per_mission["per_task"]) == {"Fetch-5x5-N2", "GoToDoor-5x5"}
-    for name in ("reward_curves.png", "reward_per_mission.png"):
+    for name in ("reward_curves.png", "reward_per_mission.png", "attention_gotodoor.png", "attention_fetch.png"):
         assert (tmp_path / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     run = tmp_path / "scratch" / "cnn-gru" / "seed0"
     assert main(["evaluate", "--run", str(run), "--episodes", "4"]) == 0

@@ -295,6 +295,20 @@ def test_a_stale_lock_of_a_dead_process_is_taken_over_with_a_notice(finished, tm
     assert {p.name for p in run.iterdir()} == RUN_FILES and len(read_log(run)) == 3
 
 
+def test_a_resume_with_another_thread_count_says_it_is_not_bit_identical(finished, tmp_path, capsys):
+    out, run = copy_of(finished, tmp_path)
+    saved = load_checkpoint(run / "checkpoint.pt")["threads"]
+    threads = torch.get_num_threads()
+    torch.set_num_threads(saved + 1)
+    try:
+        assert main(train_args(out)) == 0
+    finally:
+        torch.set_num_threads(threads)
+    err = capsys.readouterr().err
+    assert f"trained with {saved} torch threads and resumes with {saved + 1}" in err
+    assert f"OMP_NUM_THREADS={saved}" in err
+
+
 # --- bad values at the command line ---
 
 @pytest.mark.parametrize("bad", ["file", "file/sub"])
