@@ -42,14 +42,16 @@ def log_columns(cfg: ExperimentConfig) -> list[str]:
 
 
 def episode_stats(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict[str, float]:
-    """Mean return over the update's finished episodes, overall and per task (absent when none finished)."""
+    """Mean return of the update's finished episodes per task, and overall the mean of the task means."""
     row: dict[str, float] = {"episodes": len(episodes)}
-    if episodes:
-        row["return_mean"] = float(np.mean([e.ret for e in episodes]))
+    task_means = []
     for task, env_id in enumerate(env_ids):
         returns = [e.ret for e in episodes if e.task == task]
         if returns:
             row[f"return_mean/{task_name(env_id)}"] = float(np.mean(returns))
+            task_means.append(row[f"return_mean/{task_name(env_id)}"])
+    if len(task_means) == len(env_ids):  # each task weighs the same, as each gives the same number of samples
+        row["return_mean"] = float(np.mean(task_means))
     return row
 
 
@@ -138,6 +140,12 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
     prepare(cfg, out, run)
     with RunLock(run):
         resuming, source = prepare(cfg, out, run)  # again: another train may have written here before we locked
+        state = load_checkpoint(ckpt_path) if resuming else None
+        total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)  # whole updates only
+        if state is not None and state["update"] >= total_updates:
+            print(f"{run}: complete ({state['update']} updates, {state['step']:,} steps); nothing to do")
+            return run
+
         # --- build ---
         agent = make_agent(cfg.model, tokenizer).to(device)
         update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator)
@@ -146,8 +154,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         log = RunLog(run / "log.csv", log_columns(cfg))
 
         # --- start or resume ---
-        if resuming:
-            state = load_checkpoint(ckpt_path)
+        if state is not None:
             restore_run_state(state, update, collector)
             n_updates, wall_s = state["update"], state["wall_s"]
         else:
@@ -157,11 +164,6 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
             n_updates, wall_s = 0, 0.0
         log.truncate(n_updates)  # rows logged after the last checkpoint (or before the first) are redone
         write_config(run, to_dict(cfg))  # a resumed run records its new total_steps or device
-        total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)  # whole updates only
-        if n_updates >= total_updates:
-            envs.close()
-            print(f"{run}: complete ({n_updates} updates, {n_updates * cfg.steps_per_update:,} steps); nothing to do")
-            return run
 
         # --- train ---
         bar = tqdm(total=total_updates * cfg.steps_per_update, initial=n_updates * cfg.steps_per_update,

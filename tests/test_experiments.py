@@ -1,0 +1,20 @@
+import pytest
+
+from lambert_tutorial.envs import FETCH, GOTO_DOOR, Episode
+from lambert_tutorial.experiments import episode_stats
+
+
+def test_multitask_return_is_the_mean_of_the_task_means():
+    episodes = [Episode(0, 0, "get a red key", 1.0, 3), Episode(1, 1, "go to the red door", 0.0, 1),
+                Episode(1, 1, "go to the red door", 0.2, 1), Episode(1, 1, "go to the red door", 0.4, 1)]
+    row = episode_stats(episodes, (FETCH, GOTO_DOOR))
+    assert row["episodes"] == 4
+    assert row["return_mean/Fetch-5x5-N2"] == 1.0
+    assert row["return_mean/GoToDoor-5x5"] == pytest.approx(0.2)
+    assert row["return_mean"] == pytest.approx(0.6)  # not 0.4, the mean over episodes
+
+
+def test_no_overall_return_until_every_task_finished_an_episode():
+    row = episode_stats([Episode(0, 0, "get a red key", 1.0, 3)], (FETCH, GOTO_DOOR))
+    assert "return_mean" not in row and row["return_mean/Fetch-5x5-N2"] == 1.0
+    assert episode_stats([], (GOTO_DOOR,)) == {"episodes": 0}
