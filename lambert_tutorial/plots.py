@@ -75,8 +75,14 @@ def _curve_panel(ax: Axes, runs: Mapping[str, list[Curve]] | None, band: float) 
         _no_runs(ax)
         return
     for model in _ordered_models(list(runs)):
-        grid, mean, std = mean_band(runs[model])
         color = MODEL_COLORS.get(model)
+        try:
+            grid, mean, std = mean_band(runs[model])
+        except ValueError:  # seeds logged at disjoint steps (e.g. tiny runs): show each, claim no band
+            for i, (steps, values) in enumerate(runs[model]):
+                label = f"{_seeds_label(model, len(runs[model]))}, no common steps" if i == 0 else None
+                ax.plot(steps, values, color=color, marker=".", linewidth=0.8, label=label)
+            continue
         (line,) = ax.plot(grid, mean, color=color, label=_seeds_label(model, len(runs[model])))
         ax.fill_between(grid, mean - band * std, mean + band * std, color=line.get_color(), alpha=0.25,
                         linewidth=0)

@@ -211,3 +211,12 @@ def test_save_figure_failure_leaves_no_file(tmp_path, monkeypatch):
         save_figure(fig, target)
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["out.png"]
+
+
+def test_reward_curves_show_seeds_without_common_steps_as_separate_lines():
+    disjoint = [(np.array([64.0]), np.array([0.1])), (np.array([128.0]), np.array([0.3]))]
+    fig = reward_curves({"scratch": {"lambert": disjoint}})
+    ax = fig.axes[0]
+    assert [tuple(line.get_xdata()) for line in ax.get_lines()] == [(64.0,), (128.0,)]
+    assert not ax.collections  # no band is claimed
+    assert "no common steps" in ax.get_legend().get_texts()[0].get_text()
