@@ -12,9 +12,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from lambert_tutorial.envs import VIEW_SIZE
-from lambert_tutorial.tokenizer import N_VISION
+from lambert_tutorial.tokenizer import LANGUAGE_START, N_VISION
 
-WORD_START = N_VISION + 2  # [CLS], 49 type + 49 color tokens, [SEP]: the first word (Tokenizer.language_start)
+WORD_START = LANGUAGE_START  # the first word of a sequence
 CELL_EXTENT = (-0.5, VIEW_SIZE - 0.5, VIEW_SIZE - 0.5, -0.5)  # imshow extent putting cell (row, col) at (col, row)
 
 

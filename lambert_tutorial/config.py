@@ -157,12 +157,11 @@ def paper(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
 
 def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> ExperimentConfig:
     """rl-starter-files' PPO defaults (16 x 128 frames, 4 epochs, batch 256, lr 1e-3), for comparisons with it."""
-    cfg = _experiment(
+    return _experiment(
         setting, model, seed, "starter", total_steps=600_000,
         rollout=RolloutConfig(n_envs=16, n_steps=128),
         ppo=PPOConfig(epochs=4, minibatch_size=256, lr=1e-3, adam_eps=1e-8, norm_adv=False),
     )
-    return cfg
 
 
 PRESETS = {"quick": quick, "small": small, "paper": paper, "starter": starter}

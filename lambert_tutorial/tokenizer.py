@@ -14,6 +14,7 @@ from lambert_tutorial.envs import MAX_MISSION_WORDS, MISSION_WORDS, VIEW_SIZE
 SPECIAL_TOKENS = ("[PAD]", "[CLS]", "[SEP]", "[MASK]")
 N_CELLS = VIEW_SIZE * VIEW_SIZE
 N_VISION = 2 * N_CELLS  # type map then color map, channel-major
+LANGUAGE_START = N_VISION + 2  # after [CLS], the 98 vision tokens and [SEP]: the first word
 # MiniGrid encodes "unseen" and "empty" cells with color 0, which is also red. Their color carries no
 # information, so they get their own token "color:none" instead of pretending to be red.
 COLORLESS_TYPES = (OBJECT_TO_IDX["unseen"], OBJECT_TO_IDX["empty"])
@@ -56,7 +57,7 @@ class Tokenizer:
         self.word_offset = self.color_none_id + 1
         self.max_words = max_words
         self.seq_len = 1 + N_VISION + 1 + max_words + 1
-        self.language_start = N_VISION + 2  # index of the first word
+        self.language_start = LANGUAGE_START
         self._language_rows: dict[str, torch.Tensor] = {}
         self._segment = torch.zeros(self.seq_len, dtype=torch.long)
         self._segment[N_VISION + 2:] = 1  # words, closing [SEP] and padding belong to the language part
