@@ -37,7 +37,7 @@ class AgentOutput:
     value: torch.Tensor  # (B,)
     mlm_logits: torch.Tensor | None = None  # (B, L, vocab)
     attentions: list[torch.Tensor] | None = None  # n_layers x (B, heads, L, L)
-    hidden: torch.Tensor | None = None  # (B, L, d) last layer; the update runs the MLM head on candidates only
+    hidden: torch.Tensor | None = None  # (B, R, d) last layer at the `read_out` positions ((B, L, d) for all)
 
 
 def _linear(in_dim: int, out_dim: int, gain: float) -> nn.Linear:
@@ -71,8 +71,10 @@ class LambertAgent(nn.Module):
         self.heads = ActorCriticHeads(cfg.bert.d_model, cfg.heads, n_actions)
         self.mlm_head = MLMHead(cfg.bert, tokenizer.vocab_size)
 
-    def forward(self, tokens: TokenBatch, need_mlm: bool = False, need_weights: bool = False) -> AgentOutput:
-        hidden, attentions = self.encoder(tokens, need_weights)  # hidden: (B, L, d)
+    def forward(self, tokens: TokenBatch, need_mlm: bool = False, need_weights: bool = False,
+                read_out: torch.Tensor | None = None) -> AgentOutput:
+        """`read_out` (B, R): the positions whose last-layer states are needed, [CLS] (0) first; None: all."""
+        hidden, attentions = self.encoder(tokens, need_weights, read_out)  # hidden: (B, L or R, d)
         logits, value = self.heads(hidden[:, 0])  # [CLS] is position 0
         return AgentOutput(
             logits=logits,
@@ -81,6 +83,11 @@ class LambertAgent(nn.Module):
             attentions=attentions if need_weights else None,
             hidden=hidden,
         )
+
+
+def cls_only(tokens: TokenBatch) -> torch.Tensor:
+    """`read_out` for acting: only [CLS] feeds the actor and the critic. (B, 1) zeros."""
+    return torch.zeros((len(tokens), 1), dtype=torch.long, device=tokens.input_ids.device)
 
 
 class CnnGruAgent(nn.Module):
@@ -106,7 +113,9 @@ class CnnGruAgent(nn.Module):
         self.language_start, self.max_words, self.word_offset = (
             tokenizer.language_start, tokenizer.max_words, tokenizer.word_offset)
 
-    def forward(self, tokens: TokenBatch, need_mlm: bool = False, need_weights: bool = False) -> AgentOutput:
+    def forward(self, tokens: TokenBatch, need_mlm: bool = False, need_weights: bool = False,
+                read_out: torch.Tensor | None = None) -> AgentOutput:
+        """`need_mlm`, `need_weights` and `read_out` are BERT's; accepted so that every agent is called alike."""
         ids = tokens.input_ids
         b = ids.shape[0]
         view = self.channel_value[ids[:, 1:N_VISION + 1]].view(b, 2, VIEW_SIZE, VIEW_SIZE)  # (B, 2, rows, cols)

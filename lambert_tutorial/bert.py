@@ -40,21 +40,31 @@ class MultiHeadSelfAttention(nn.Module):
         self.out = nn.Linear(cfg.d_model, cfg.d_model)
         self.dropout = cfg.dropout
 
-    def forward(self, x: torch.Tensor, pad_mask: torch.Tensor, need_weights: bool = False):
-        """x (B, L, d), pad_mask (B, L) True at [PAD] -> (output (B, L, d), weights (B, heads, L, L) or None)."""
+    def forward(self, x: torch.Tensor, pad_mask: torch.Tensor, need_weights: bool = False,
+                queries: torch.Tensor | None = None):
+        """x (B, L, d), pad_mask (B, L) True at [PAD] -> (output (B, Lq, d), weights (B, heads, Lq, L) or None).
+
+        `queries` (B, Lq, d), default x: the rows to compute. Keys and values always come from every row of x.
+        """
         b, length, d = x.shape
-        q, k, v = self.qkv(x).view(b, length, 3, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
-        # q, k, v: (B, heads, L, d_head)
+        w, bias = self.qkv.weight, self.qkv.bias
+        # n projections -> n tensors (B, heads, rows, d_head)
+        split = lambda t, n: t.view(b, -1, n, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
+        if queries is None:
+            q, k, v = split(self.qkv(x), 3)
+        else:  # the fused weight's first third projects the queries, the rest keys and values
+            (q,) = split(F.linear(queries, w[:d], bias[:d]), 1)
+            k, v = split(F.linear(x, w[d:], bias[d:]), 2)
         keep = ~pad_mask[:, None, None, :]  # (B, 1, 1, L): which keys may be attended
         dropout = self.dropout if self.training else 0.0
         if need_weights:
-            scores = q @ k.transpose(-2, -1) / math.sqrt(q.shape[-1])  # (B, heads, L, L)
+            scores = q @ k.transpose(-2, -1) / math.sqrt(q.shape[-1])  # (B, heads, Lq, L)
             weights = scores.masked_fill(~keep, float("-inf")).softmax(dim=-1)
             context = F.dropout(weights, dropout, self.training) @ v
         else:  # fused kernel; same result, no (L, L) weights kept
             weights = None
             context = F.scaled_dot_product_attention(q, k, v, attn_mask=keep, dropout_p=dropout)
-        context = context.transpose(1, 2).reshape(b, length, d)  # (B, L, d)
+        context = context.transpose(1, 2).reshape(b, -1, d)  # (B, Lq, d)
         return self.out(context), weights
 
 
@@ -69,9 +79,12 @@ class EncoderLayer(nn.Module):
         self.norm2 = nn.LayerNorm(cfg.d_model)
         self.dropout = nn.Dropout(cfg.dropout)
 
-    def forward(self, x: torch.Tensor, pad_mask: torch.Tensor, need_weights: bool = False):
-        attended, weights = self.attention(x, pad_mask, need_weights)
-        x = self.norm1(x + self.dropout(attended))
+    def forward(self, x: torch.Tensor, pad_mask: torch.Tensor, need_weights: bool = False,
+                rows: torch.Tensor | None = None):
+        """x (B, L, d) -> (B, L, d); with `rows` (B, R) positions, only those rows are computed: (B, R, d)."""
+        queries = None if rows is None else x.gather(1, rows[..., None].expand(-1, -1, x.shape[-1]))
+        attended, weights = self.attention(x, pad_mask, need_weights, queries)
+        x = self.norm1((x if rows is None else queries) + self.dropout(attended))
         x = self.norm2(x + self.dropout(self.ffn(x)))
         return x, weights
 
@@ -84,12 +97,17 @@ class BertEncoder(nn.Module):
         self.embeddings = Embeddings(cfg, vocab_size, max_len)
         self.layers = nn.ModuleList(EncoderLayer(cfg) for _ in range(cfg.n_layers))
 
-    def forward(self, tokens: TokenBatch, need_weights: bool = False):
-        """-> (hidden (B, L, d), list of n_layers weights (B, heads, L, L), empty unless need_weights)."""
+    def forward(self, tokens: TokenBatch, need_weights: bool = False, read_out: torch.Tensor | None = None):
+        """-> (hidden (B, L, d), list of n_layers weights (B, heads, L, L), empty unless need_weights).
+
+        `read_out` (B, R) positions: the last layer computes only those rows, and hidden is (B, R, d). Its other
+        rows feed nothing (no layer follows), so skipping them saves a third of the work and changes no result.
+        """
         x = self.embeddings(tokens)
         attentions = []
-        for layer in self.layers:
-            x, weights = layer(x, tokens.pad_mask, need_weights)
+        for i, layer in enumerate(self.layers):
+            last = i == len(self.layers) - 1
+            x, weights = layer(x, tokens.pad_mask, need_weights, read_out if last else None)
             if need_weights:
                 attentions.append(weights)
         return x, attentions

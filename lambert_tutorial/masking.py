@@ -54,6 +54,17 @@ def mask_tokens(
     return masked, labels
 
 
+def candidate_positions(labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Where each row's candidates are: positions (B, C) and valid (B, C), C = most candidates in one row.
+
+    Rows with fewer candidates are padded with other positions, marked not valid.
+    """
+    is_candidate = labels != IGNORE_INDEX
+    n_max = int(is_candidate.sum(1).max()) if len(labels) else 0
+    order = torch.sort(is_candidate.byte(), dim=1, descending=True, stable=True)  # candidates first, in order
+    return order.indices[:, :n_max], order.values[:, :n_max].bool()
+
+
 def mask_loss(mlm_logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     """L_ml (eq. 1): mean cross-entropy over candidates only; 0 when the batch has none.
 

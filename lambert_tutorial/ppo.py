@@ -7,9 +7,9 @@ import math
 import torch
 from torch import nn
 
-from lambert_tutorial.agents import Variant
+from lambert_tutorial.agents import Variant, cls_only
 from lambert_tutorial.config import MaskConfig, PPOConfig
-from lambert_tutorial.masking import IGNORE_INDEX, mask_loss, mask_tokens
+from lambert_tutorial.masking import candidate_positions, mask_loss, mask_tokens
 from lambert_tutorial.rollout import Rollout
 from lambert_tutorial.tokenizer import Tokenizer
 
@@ -80,7 +80,11 @@ class PPOUpdate:
     def minibatch_loss(self, mb: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """L for one minibatch and its terms."""
         tokens = self.tokenizer.from_ids(mb["input_ids"])
-        out = self.agent(tokens)
+        read_out = cls_only(tokens)  # the last layer computes only the rows a loss reads: [CLS] ...
+        if self.variant.mask_loss:  # ... and the candidates, about one per sequence
+            positions, valid = candidate_positions(mb["labels"])
+            read_out = torch.cat([read_out, positions], dim=1)
+        out = self.agent(tokens, read_out=read_out)
         dist = torch.distributions.Categorical(logits=out.logits)
         new_log_probs = dist.log_prob(mb["actions"])
         advantages = mb["advantages"]
@@ -98,8 +102,8 @@ class PPOUpdate:
         }
         if not self.variant.mask_loss:
             return loss_ppo, terms
-        candidates = mb["labels"] != IGNORE_INDEX  # (B, L); about one per sequence, so predict only there
-        terms["loss_mask"] = mask_loss(self.agent.mlm_head(out.hidden[candidates]), mb["labels"][candidates])
+        mlm_logits = self.agent.mlm_head(out.hidden[:, 1:][valid])  # (candidates, vocab)
+        terms["loss_mask"] = mask_loss(mlm_logits, mb["labels"].gather(1, positions)[valid])
         return terms["loss_mask"] + loss_ppo, terms  # eq. 4: L = L_ml + L_ppo
 
     def __call__(self, rollout: Rollout, device: torch.device) -> dict[str, float]:

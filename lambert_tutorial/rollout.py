@@ -8,6 +8,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from lambert_tutorial.agents import AgentOutput, cls_only
 from lambert_tutorial.envs import Episode, EpisodeTracker, TaskVectorEnv
 from lambert_tutorial.tokenizer import TokenBatch, Tokenizer
 
@@ -51,6 +52,11 @@ class RolloutCollector:
         """All envs' observations tokenized in one batch, on the agent's device."""
         return self.tokenizer.encode(obs["image"], obs["mission"]).to(self.device)
 
+    def policy(self, obs: dict) -> tuple[TokenBatch, AgentOutput]:
+        """pi_old and V on the observations; acting reads only [CLS], so BERT's last layer computes only it."""
+        tokens = self.tokens(obs)
+        return tokens, self.agent(tokens, read_out=cls_only(tokens))
+
     @torch.no_grad()  # not inference_mode: the stored tensors feed autograd in the update
     def collect(self, n_steps: int) -> tuple[Rollout, list[Episode]]:
         """Act for T = `n_steps` steps in every env; returns the rollout and the episodes that finished."""
@@ -63,8 +69,7 @@ class RolloutCollector:
         buf["truncated"] = torch.zeros(shape, dtype=torch.bool)
         episodes: list[Episode] = []
         for t in range(n_steps):
-            tokens = self.tokens(self.obs)
-            out = self.agent(tokens)
+            tokens, out = self.policy(self.obs)
             dist = torch.distributions.Categorical(logits=out.logits)
             actions = dist.sample()
             step = self.envs.step(actions.cpu().numpy())
@@ -78,11 +83,11 @@ class RolloutCollector:
             if step.truncated.any():  # bootstrap from where the time limit stopped the episode
                 idx = np.flatnonzero(step.truncated)
                 final = {"image": step.final_obs["image"][idx], "mission": [step.final_obs["mission"][i] for i in idx]}
-                buf["next_values"][t, torch.from_numpy(idx)] = self.agent(self.tokens(final)).value.cpu()
+                buf["next_values"][t, torch.from_numpy(idx)] = self.policy(final)[1].value.cpu()
             episodes += self.tracker.update(step.rewards, step.terminated | step.truncated,
                                             self.obs["mission"], self.envs.task_of)
             self.obs = step.obs
-        last_values = self.agent(self.tokens(self.obs)).value.cpu()
+        last_values = self.policy(self.obs)[1].value.cpu()
         # V(o_{t+1}) is the next step's value, except at a truncation (set above) and after the last step
         following = torch.cat([buf["values"][1:], last_values[None]])  # (T, N)
         buf["next_values"] = torch.where(buf["truncated"], buf["next_values"], following)

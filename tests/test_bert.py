@@ -84,6 +84,21 @@ def test_gradients_reach_every_parameter(tokenizer, tokens):
     assert (encoder.embeddings.token.weight.grad[used].abs().sum(1) > 0).all()
 
 
+def test_last_layer_on_read_out_rows_equals_the_full_encoder_there(tokenizer, tokens):
+    torch.manual_seed(0)
+    encoder = BertEncoder(BertConfig(), tokenizer.vocab_size, tokenizer.seq_len)
+    read_out = torch.randint(0, tokenizer.seq_len, (len(tokens), 5))
+    read_out[:, 0] = 0
+    full, _ = encoder(tokens)
+    rows, _ = encoder(tokens, read_out=read_out)  # (B, 5, d)
+    reference = full.gather(1, read_out[..., None].expand(-1, -1, full.shape[-1]))
+    torch.testing.assert_close(rows, reference)
+    weights = torch.randn_like(rows)  # the same loss on both paths gives the same gradients
+    grads = [torch.autograd.grad((out * weights).sum(), list(encoder.parameters())) for out in (rows, reference)]
+    for name, fast, ref in zip(dict(encoder.named_parameters()), *grads):
+        torch.testing.assert_close(fast, ref, msg=lambda m: f"{name}: {m}")
+
+
 def test_heads_must_divide_width():
     with pytest.raises(ValueError, match="d_model=64 is not divisible by n_heads=5"):
         MultiHeadSelfAttention(BertConfig(n_heads=5))

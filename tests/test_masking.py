@@ -4,7 +4,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from lambert_tutorial.masking import IGNORE_INDEX, candidate_probs, mask_loss, mask_tokens
+from lambert_tutorial.masking import IGNORE_INDEX, candidate_positions, candidate_probs, mask_loss, mask_tokens
 from lambert_tutorial.tokenizer import N_VISION, Tokenizer
 
 Z = 4.0  # tolerance in binomial standard deviations: a correct implementation fails ~1 in 16,000 checks
@@ -111,3 +111,17 @@ def test_mask_loss_is_mean_cross_entropy_over_candidates_and_zero_without_any():
     assert none.item() == 0.0
     none.backward()  # still differentiable, and the gradient is zero rather than NaN
     assert torch.equal(logits.grad, torch.zeros_like(logits))
+
+
+def test_candidate_positions_list_each_rows_candidates_in_order_then_padding():
+    labels = torch.full((3, 6), IGNORE_INDEX)
+    labels[0, [1, 4]] = 7
+    labels[2, 5] = 9
+    positions, valid = candidate_positions(labels)
+    assert positions.shape == valid.shape == (3, 2)
+    assert positions[0].tolist() == [1, 4] and valid[0].tolist() == [True, True]
+    assert valid[1].tolist() == [False, False]
+    assert positions[2, 0] == 5 and valid[2].tolist() == [True, False]
+    assert labels.gather(1, positions)[valid].tolist() == [7, 7, 9]
+    none, none_valid = candidate_positions(torch.full((2, 6), IGNORE_INDEX))
+    assert none.shape == none_valid.shape == (2, 0)

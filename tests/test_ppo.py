@@ -2,8 +2,9 @@ import math
 
 import pytest
 import torch
+from torch import nn
 
-from lambert_tutorial.agents import VARIANTS, make_agent
+from lambert_tutorial.agents import VARIANTS, AgentOutput, make_agent
 from lambert_tutorial.config import quick
 from lambert_tutorial.envs import make_vector_env
 from lambert_tutorial.ppo import PPOUpdate, clipped_surrogate, compute_gae
@@ -116,6 +117,36 @@ def test_update_runs_k_epochs_and_reports_finite_terms(rollout):
     # 64 samples, minibatch 32, 2 epochs: 4 optimiser steps
     assert update.optimizer.state[next(agent.parameters())]["step"].item() == 4
     assert any(not torch.equal(a, b) for a, b in zip(before, agent.parameters()))
+
+
+class EveryRow(nn.Module):
+    """The reference path: every row of every layer computed, then the read-out rows taken from the full output."""
+
+    def __init__(self, agent: nn.Module):
+        super().__init__()
+        self.agent, self.mlm_head = agent, agent.mlm_head
+
+    def forward(self, tokens, read_out):
+        full = self.agent(tokens)
+        rows = full.hidden.gather(1, read_out[..., None].expand(-1, -1, full.hidden.shape[-1]))
+        return AgentOutput(logits=full.logits, value=full.value, hidden=rows)
+
+
+@pytest.mark.parametrize("model", ["lambert", "lambert-noml"])
+def test_update_on_read_out_rows_equals_the_update_on_every_row(rollout, model):
+    fast_agent, samples, fast_loss, fast_terms = one_step_gradients(model, rollout)
+    cfg = quick("multitask", model)
+    agent = make_agent(cfg.model, Tokenizer())
+    agent.load_state_dict(fast_agent.state_dict())
+    reference = PPOUpdate(EveryRow(agent), Tokenizer(), VARIANTS[model], cfg.ppo, cfg.mask, torch.Generator())
+    loss, terms = reference.minibatch_loss(samples)
+    loss.backward()
+    torch.testing.assert_close(fast_loss, loss)
+    assert fast_terms.keys() == terms.keys()
+    for name, fast, ref in zip(dict(agent.named_parameters()), fast_agent.parameters(), agent.parameters()):
+        assert (fast.grad is None) == (ref.grad is None), name
+        if ref.grad is not None:
+            torch.testing.assert_close(fast.grad, ref.grad, msg=lambda m: f"{name}: {m}")
 
 
 def test_mask_loss_on_candidates_only_equals_the_loss_over_every_position(rollout):
