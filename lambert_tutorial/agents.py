@@ -121,9 +121,11 @@ class CnnGruAgent(nn.Module):
         view = self.channel_value[ids[:, 1:N_VISION + 1]].view(b, 2, VIEW_SIZE, VIEW_SIZE)  # (B, 2, rows, cols)
         image_features = self.image_conv(view)  # (B, c3)
         words = ids[:, self.language_start:self.language_start + self.max_words]  # (B, max_words)
-        lengths = (words >= self.word_offset).sum(1).clamp(min=1)  # (B,)
-        outputs, _ = self.gru(self.word_embedding(words))  # (B, max_words, text_dim)
-        text_features = outputs[torch.arange(b, device=ids.device), lengths - 1]  # state after the last word
+        # A batch holds few distinct missions (GoToDoor has 6): the GRU reads each once, the batch shares it.
+        missions, which = torch.unique(words, dim=0, return_inverse=True)  # (U, max_words), (B,)
+        lengths = (missions >= self.word_offset).sum(1).clamp(min=1)  # (U,)
+        outputs, _ = self.gru(self.word_embedding(missions))  # (U, max_words, text_dim)
+        text_features = outputs[torch.arange(len(missions), device=ids.device), lengths - 1][which]  # after last word
         logits, value = self.heads(torch.cat([image_features, text_features], dim=1))
         return AgentOutput(logits=logits, value=value)
 

@@ -83,3 +83,21 @@ def test_readme_states_the_parameter_counts(tokenizer):
         row = re.search(rf"^\| `{re.escape(name)}` \| ([\d,]+) \|", text, re.M)
         assert row, f"README has no parameter row for {name}"
         assert int(row.group(1).replace(",", "")) == count, f"README count for {name} is stale: {count:,}"
+
+
+def test_cnn_gru_on_a_batch_equals_it_on_each_sample_alone(tokenizer, real_observations):
+    """The batch reads each distinct mission once; outputs and gradients are those of one sample at a time."""
+    torch.manual_seed(0)
+    images, missions = real_observations
+    tokens = tokenizer.encode(images[::400], missions[::400])  # 30 observations, missions repeat
+    assert len(set(missions[::400])) < len(tokens)
+    agent = make_agent(ModelConfig(name="cnn-gru"), tokenizer)
+    loss = lambda out: out.logits.pow(2).sum() + out.value.sum()
+    batch = agent(tokens)
+    batch_grads = torch.autograd.grad(loss(batch), list(agent.parameters()))
+    alone = [agent(tokens[i:i + 1]) for i in range(len(tokens))]
+    torch.testing.assert_close(batch.logits, torch.cat([out.logits for out in alone]))
+    torch.testing.assert_close(batch.value, torch.cat([out.value for out in alone]))
+    alone_grads = torch.autograd.grad(sum(loss(out) for out in alone), list(agent.parameters()))
+    for (name, _), fast, ref in zip(agent.named_parameters(), batch_grads, alone_grads):
+        torch.testing.assert_close(fast, ref, msg=lambda m: f"{name}: {m}")
