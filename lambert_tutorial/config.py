@@ -78,7 +78,7 @@ class RolloutConfig:
 
     n_envs: int = 64  # N; even, so the multitask split is exact, and a wide batch for inference
     n_steps: int = 126  # T; 64 x 126 = 8064, the paper's steps per update (Fig. 4 caption)
-    asynchronous: bool = False  # subprocess envs; only pays off with spare cores (MiniGrid steps in ~0.2 ms)
+    env_processes: str = "auto"  # on | off | auto: one subprocess per env when there are 4+ cores (runtime.py)
 
 
 @dataclass

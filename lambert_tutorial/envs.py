@@ -112,8 +112,10 @@ class TaskVectorEnv:
                 f"n_envs={n_envs} must be a positive multiple of the number of tasks ({len(self.env_ids)})")
         self.task_of = np.repeat(np.arange(len(self.env_ids)), n_envs // len(self.env_ids))  # (n_envs,)
         fns = [partial(make_env, self.env_ids[t]) for t in self.task_of]
-        vector_cls = gym.vector.AsyncVectorEnv if asynchronous else gym.vector.SyncVectorEnv
-        self.envs = vector_cls(fns, autoreset_mode=AutoresetMode.DISABLED)
+        if asynchronous:  # without shared memory: gymnasium's shared Text buffer gave back placeholder missions
+            self.envs = gym.vector.AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED, shared_memory=False)
+        else:
+            self.envs = gym.vector.SyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED)
         self.num_envs = n_envs
         self.seed = 0
         self.episodes = [0] * n_envs

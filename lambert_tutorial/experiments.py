@@ -23,7 +23,7 @@ from lambert_tutorial.runlog import (
     RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
     write_config,
 )
-from lambert_tutorial.runtime import resolve_device, seed_everything
+from lambert_tutorial.runtime import resolve_device, seed_everything, use_env_processes
 from lambert_tutorial.tokenizer import Tokenizer
 
 BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "loss_ppo", "loss_mask", "entropy",
@@ -67,7 +67,8 @@ def transfer_source(cfg: ExperimentConfig, out: Path) -> Path:
     return source
 
 
-RESUMABLE_CHANGES = ("total_steps", "device")  # a resumed run may be lengthened or moved to another device
+# a resumed run may be lengthened, moved to another device, or step its envs in or out of subprocesses
+RESUMABLE_CHANGES = ("total_steps", "device", "rollout.env_processes")
 
 
 def check_resumable(run: Path, cfg: ExperimentConfig) -> None:
@@ -90,6 +91,7 @@ def check_config(cfg: ExperimentConfig, tokenizer: Tokenizer) -> None:
     """Refuse, before anything is written, values that would otherwise fail mid-run: ValueError naming them."""
     if not 0 <= cfg.seed < 2**32:
         raise ValueError(f"seed must be an integer from 0 to 2**32 - 1 (numpy's seed range), got {cfg.seed}")
+    use_env_processes(cfg.rollout.env_processes)  # names a bad choice
     for env_id in cfg.env_ids:
         for mission in env_missions(env_id):
             try:
@@ -149,7 +151,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         # --- build ---
         agent = make_agent(cfg.model, tokenizer).to(device)
         update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator)
-        envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, cfg.rollout.asynchronous)
+        envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, use_env_processes(cfg.rollout.env_processes))
         collector = RolloutCollector(envs, tokenizer, agent, device)
         log = RunLog(run / "log.csv", log_columns(cfg))
 

@@ -1,7 +1,8 @@
-"""The one seeding helper and the one device helper."""
+"""The seeding helper, the device helper, and the choice of env processes."""
 
 from __future__ import annotations
 
+import os
 import random
 
 import numpy as np
@@ -28,3 +29,19 @@ def resolve_device(name: str = "auto") -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise ValueError("device 'cuda' requested but torch sees no CUDA GPU")
     return torch.device(name)
+
+
+ENV_PROCESS_CHOICES = ("auto", "on", "off")
+MIN_CORES_FOR_ENV_PROCESSES = 4  # on 2 cores the subprocess round trips cost more than they save (bench, (e))
+
+
+def use_env_processes(choice: str = "auto") -> bool:
+    """'on' / 'off' as given; 'auto' -> subprocess envs when the machine has cores to spare for them.
+
+    Either way the envs return the same observations: the choice changes the speed, never the results.
+    """
+    if choice not in ENV_PROCESS_CHOICES:
+        raise ValueError(f"unknown env_processes {choice!r}; choose {', '.join(ENV_PROCESS_CHOICES)}")
+    if choice == "auto":
+        return (os.cpu_count() or 1) >= MIN_CORES_FOR_ENV_PROCESSES
+    return choice == "on"

@@ -71,6 +71,26 @@ def test_resume_after_an_interruption_continues_from_the_saved_update(tmp_path):
     assert torch.load(run / "checkpoint.pt", weights_only=True)["update"] == 4
 
 
+def test_a_run_resumed_with_env_subprocesses_ends_like_one_without(tmp_path):
+    cfg = quick("multitask", "lambert")
+    cfg.total_steps = 3 * cfg.steps_per_update
+    cfg.rollout.env_processes = "off"
+    whole = train(cfg, tmp_path / "whole", progress=False)
+
+    def stop_after_one(row):
+        if row["update"] == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "split", progress=False, on_update=stop_after_one)
+    cfg.rollout.env_processes = "on"
+    split = train(cfg, tmp_path / "split", progress=False)
+    a, b = (torch.load(run / "checkpoint.pt", weights_only=True) for run in (whole, split))
+    assert a["agent"].keys() == b["agent"].keys()
+    assert all(torch.equal(a["agent"][name], b["agent"][name]) for name in a["agent"])
+    assert torch.equal(a["mask_rng"], b["mask_rng"]) and a["collector"] == b["collector"]
+
+
 def test_a_row_logged_after_the_last_checkpoint_is_not_duplicated(tmp_path):
     cfg = quick("scratch", "cnn-gru")
     run = train(cfg, tmp_path, progress=False)

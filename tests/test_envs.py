@@ -132,3 +132,24 @@ def test_episode_tracker_reports_each_finished_episode_with_its_task():
 
 def test_task_name():
     assert task_name(GOTO_DOOR) == "GoToDoor-5x5"
+
+
+def test_subprocess_envs_give_the_same_steps_as_in_process_ones():
+    actions = np.random.default_rng(1).integers(0, 7, (80, 4))
+    local = make_vector_env([FETCH, GOTO_DOOR], 4, asynchronous=False)
+    remote = make_vector_env([FETCH, GOTO_DOOR], 4, asynchronous=True)
+    first = local.reset(seed=2), remote.reset(seed=2)
+    assert first[0]["mission"] == first[1]["mission"]
+    finished = 0
+    for t in range(80):
+        a, b = local.step(actions[t]), remote.step(actions[t])
+        for key in ("rewards", "terminated", "truncated"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        for obs_a, obs_b in ((a.obs, b.obs), (a.final_obs, b.final_obs)):
+            np.testing.assert_array_equal(obs_a["image"], obs_b["image"])
+            assert obs_a["mission"] == obs_b["mission"]  # real missions, every word known
+            assert all(verb_phrase(m) for m in obs_b["mission"])
+        finished += int((a.terminated | a.truncated).sum())
+    assert finished > 4  # resets were compared too
+    local.close()
+    remote.close()
