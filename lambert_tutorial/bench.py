@@ -11,17 +11,20 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import torch
+import torch.nn.functional as F
+from torch import nn
 
 from lambert_tutorial.agents import VARIANTS, make_agent
 from lambert_tutorial.config import MODELS, ExperimentConfig, preset_config
-from lambert_tutorial.envs import GOTO_DOOR, make_vector_env
+from lambert_tutorial.envs import GOTO_DOOR, N_ACTIONS, make_vector_env
 from lambert_tutorial.experiments import train
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import Rollout, RolloutCollector
 from lambert_tutorial.runlog import write_json
 from lambert_tutorial.runtime import resolve_device, seed_everything
-from lambert_tutorial.tokenizer import Tokenizer
+from lambert_tutorial.tokenizer import TokenBatch, Tokenizer
 
 
 def summary(values: list[float]) -> dict[str, float]:
@@ -50,8 +53,30 @@ def real_rollout(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, device) -> 
     return rollout
 
 
+class PlainTransformer(nn.Module):
+    """The naive reference of the same size: nn.TransformerEncoder, every row of every layer, MLM head everywhere."""
+
+    def __init__(self, cfg: ExperimentConfig, tokenizer: Tokenizer):
+        super().__init__()
+        bert = cfg.model.bert
+        self.token = nn.Embedding(tokenizer.vocab_size, bert.d_model)
+        self.position = nn.Embedding(tokenizer.seq_len, bert.d_model)
+        layer = nn.TransformerEncoderLayer(bert.d_model, bert.n_heads, bert.d_ff, dropout=0.0, activation="gelu",
+                                           batch_first=True)
+        self.encoder = nn.TransformerEncoder(layer, bert.n_layers, enable_nested_tensor=False)
+        self.policy_value = nn.Linear(bert.d_model, N_ACTIONS + 1)
+        self.mlm = nn.Linear(bert.d_model, tokenizer.vocab_size)
+
+    def loss(self, tokens: TokenBatch, labels: torch.Tensor) -> torch.Tensor:
+        hidden = self.encoder(self.token(tokens.input_ids) + self.position(tokens.position_ids),
+                              src_key_padding_mask=tokens.pad_mask)
+        mlm_logits = self.mlm(hidden).flatten(0, 1)  # (B * L, vocab)
+        return self.policy_value(hidden[:, 0]).square().mean() + F.cross_entropy(mlm_logits, labels.flatten())
+
+
 def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[str, dict]:
-    """(a) forward+backward+step samples/s at minibatch B; (b) inference samples/s at the rollout batch N."""
+    """(a) forward+backward+step samples/s at minibatch B (ours in fp32 and bf16, the plain reference);
+    (b) inference samples/s at the rollout batch N, as the rollout calls it."""
     seed_everything(cfg.seed)
     tokenizer = Tokenizer()
     agent = make_agent(cfg.model, tokenizer).to(device)
@@ -59,22 +84,52 @@ def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[s
     samples = {k: v.to(device) for k, v in update.samples(real_rollout(cfg, agent, tokenizer, device)).items()}
     batch = {k: v[:cfg.ppo.minibatch_size] for k, v in samples.items()}
 
-    def train_step():
-        loss, _ = update.minibatch_loss(batch)
-        update.optimizer.zero_grad(set_to_none=True)
+    def step(loss: torch.Tensor, optimizer: torch.optim.Optimizer) -> None:
+        optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        update.optimizer.step()
+        optimizer.step()
 
-    tokens = tokenizer.from_ids(samples["input_ids"][:cfg.rollout.n_envs])
+    def train_step(precision: str) -> Callable[[], None]:
+        update.precision = precision
+        return lambda: step(update.minibatch_loss(batch)[0], update.optimizer)
+
+    plain = PlainTransformer(cfg, tokenizer).to(device)
+    plain_optimizer = torch.optim.Adam(plain.parameters())
+    plain_tokens = tokenizer.from_ids(batch["input_ids"])
+    collector = RolloutCollector(make_vector_env(cfg.env_ids, cfg.rollout.n_envs), tokenizer, agent, device)
+    observations = collector.envs.reset(cfg.seed)
 
     def infer():
         with torch.no_grad():
-            agent(tokens)
+            collector.policy(observations)
 
-    return {
-        "update_samples_per_s": summary(timed(train_step, repeats, cfg.ppo.minibatch_size)),
+    b = cfg.ppo.minibatch_size
+    result = {
+        "update_samples_per_s": summary(timed(train_step("fp32"), repeats, b)),
+        "update_bf16_samples_per_s": summary(timed(train_step("bf16"), repeats, b)),
+        "plain_transformer_samples_per_s": summary(timed(
+            lambda: step(plain.loss(plain_tokens, batch["labels"]), plain_optimizer), repeats, b)),
         "inference_samples_per_s": summary(timed(infer, repeats * 4, cfg.rollout.n_envs)),
     }
+    collector.envs.close()
+    return result
+
+
+def bench_vector_env(cfg: ExperimentConfig, repeats: int, steps: int = 100) -> dict[str, dict]:
+    """(e) env steps/s of the setting's N envs with random actions: in this process, or one subprocess each."""
+    rng = np.random.default_rng(0)
+    result = {}
+    for name, processes in (("in_process", False), ("subprocesses", True)):
+        envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, processes)
+        envs.reset(cfg.seed)
+
+        def run():
+            for _ in range(steps):
+                envs.step(rng.integers(0, N_ACTIONS, envs.num_envs))
+
+        result[name] = summary(timed(run, repeats, steps * envs.num_envs))
+        envs.close()
+    return result
 
 
 def training_fps(cfg: ExperimentConfig, updates: int) -> list[float]:
@@ -136,6 +191,7 @@ def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: i
     cfg = preset_config(preset, "multitask", "lambert", 0)
     cfg.device = device
     result["lambert"] = bench_lambert_kernels(cfg, repeats, dev)
+    result["vector_env_steps_per_s"] = bench_vector_env(cfg, repeats)
     result["end_to_end_env_steps_per_s"] = bench_end_to_end(preset, updates, device)
     if importlib.util.find_spec("torch_ac") is None:
         result["versus_torch_ac"] = "skipped: torch-ac is not installed (pip install -e '.[bench]')"
@@ -152,8 +208,16 @@ def table(result: dict) -> list[str]:
     row = lambda name, s: f"{name:<48} {s['median']:>9,.0f}   [{s['min']:,.0f} – {s['max']:,.0f}]"
     lines = [f"{result['processor']} x{result['cpu_count']}, torch {result['torch']}, {result['threads']} threads, "
              f"device {result['device']}, preset {result['preset']}", f"{'measure':<48} {'median':>9}   [min – max]"]
-    lines.append(row("lamBERT update, samples/s (fwd+bwd+Adam)", result["lambert"]["update_samples_per_s"]))
-    lines.append(row("lamBERT inference, samples/s (rollout batch)", result["lambert"]["inference_samples_per_s"]))
+    kernels = result["lambert"]
+    lines.append(row("lamBERT update, samples/s (fwd+bwd+Adam)", kernels["update_samples_per_s"]))
+    lines.append(row("  the same with bf16 autocast", kernels["update_bf16_samples_per_s"]))
+    lines.append(row("  plain nn.TransformerEncoder, same size", kernels["plain_transformer_samples_per_s"]))
+    ratio = kernels["update_samples_per_s"]["median"] / kernels["plain_transformer_samples_per_s"]["median"]
+    lines.append(f"{'  ratio ours / plain (medians)':<48} {ratio:>9.2f}")
+    lines.append(row("lamBERT inference, samples/s (rollout batch)", kernels["inference_samples_per_s"]))
+    envs = result["vector_env_steps_per_s"]
+    lines.append(row("multitask envs, random actions, in process", envs["in_process"]))
+    lines.append(row("  the same, one subprocess per env", envs["subprocesses"]))
     for model, s in result["end_to_end_env_steps_per_s"].items():
         lines.append(row(f"training env steps/s, multitask, {model}", s))
     versus = result["versus_torch_ac"]

@@ -107,6 +107,7 @@ class ExperimentConfig:
     preset: str = "small"  # the preset these values came from (quick | small | paper | starter)
     total_steps: int = 806_400  # env steps to train for
     device: str = "auto"  # auto | cpu | cuda
+    precision: str = "auto"  # auto | fp32 | bf16: auto is bf16 autocast for lamBERT on cuda, fp32 elsewhere
     model: ModelConfig = field(default_factory=ModelConfig)
     envs: EnvConfig = field(default_factory=EnvConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)

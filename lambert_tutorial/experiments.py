@@ -23,7 +23,7 @@ from lambert_tutorial.runlog import (
     RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
     write_config,
 )
-from lambert_tutorial.runtime import resolve_device, seed_everything, use_env_processes
+from lambert_tutorial.runtime import resolve_device, resolve_precision, seed_everything, use_env_processes
 from lambert_tutorial.tokenizer import Tokenizer
 
 BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "loss_ppo", "loss_mask", "entropy",
@@ -67,8 +67,8 @@ def transfer_source(cfg: ExperimentConfig, out: Path) -> Path:
     return source
 
 
-# a resumed run may be lengthened, moved to another device, or step its envs in or out of subprocesses
-RESUMABLE_CHANGES = ("total_steps", "device", "rollout.env_processes")
+# a resumed run may be lengthened, moved to another device or precision, or step its envs in or out of subprocesses
+RESUMABLE_CHANGES = ("total_steps", "device", "precision", "rollout.env_processes")
 
 
 def check_resumable(run: Path, cfg: ExperimentConfig) -> None:
@@ -91,7 +91,8 @@ def check_config(cfg: ExperimentConfig, tokenizer: Tokenizer) -> None:
     """Refuse, before anything is written, values that would otherwise fail mid-run: ValueError naming them."""
     if not 0 <= cfg.seed < 2**32:
         raise ValueError(f"seed must be an integer from 0 to 2**32 - 1 (numpy's seed range), got {cfg.seed}")
-    use_env_processes(cfg.rollout.env_processes)  # names a bad choice
+    use_env_processes(cfg.rollout.env_processes)  # these two name a bad choice
+    resolve_precision(cfg.precision, torch.device("cpu"), cfg.model.name)
     for env_id in cfg.env_ids:
         for mission in env_missions(env_id):
             try:
@@ -150,9 +151,10 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
 
         # --- build ---
         agent = make_agent(cfg.model, tokenizer).to(device)
-        update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator)
+        precision = resolve_precision(cfg.precision, device, cfg.model.name)
+        update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator, precision)
         envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, use_env_processes(cfg.rollout.env_processes))
-        collector = RolloutCollector(envs, tokenizer, agent, device)
+        collector = RolloutCollector(envs, tokenizer, agent, device, precision)
         log = RunLog(run / "log.csv", log_columns(cfg))
 
         # --- start or resume ---

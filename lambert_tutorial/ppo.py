@@ -11,6 +11,7 @@ from lambert_tutorial.agents import Variant, cls_only
 from lambert_tutorial.config import MaskConfig, PPOConfig
 from lambert_tutorial.masking import candidate_positions, mask_loss, mask_tokens
 from lambert_tutorial.rollout import Rollout
+from lambert_tutorial.runtime import autocast
 from lambert_tutorial.tokenizer import Tokenizer
 
 
@@ -52,8 +53,9 @@ class PPOUpdate:
     """K epochs of minibatch steps on L = L_ml + L_ppo (lambert), L_ppo (lambert-noml on masked inputs, cnn-gru)."""
 
     def __init__(self, agent: nn.Module, tokenizer: Tokenizer, variant: Variant, cfg: PPOConfig,
-                 mask_cfg: MaskConfig, generator: torch.Generator):
+                 mask_cfg: MaskConfig, generator: torch.Generator, precision: str = "fp32"):
         self.agent, self.tokenizer, self.variant, self.cfg, self.mask_cfg = agent, tokenizer, variant, cfg, mask_cfg
+        self.precision = precision  # fp32 | bf16 (autocast of the forward pass)
         self.generator = generator  # masking and minibatch order: seeded, checkpointed
         self.optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
 
@@ -84,14 +86,16 @@ class PPOUpdate:
         if self.variant.mask_loss:  # ... and the candidates, about one per sequence
             positions, valid = candidate_positions(mb["labels"])
             read_out = torch.cat([read_out, positions], dim=1)
-        out = self.agent(tokens, read_out=read_out)
-        dist = torch.distributions.Categorical(logits=out.logits)
+        with autocast(tokens.input_ids.device, self.precision):
+            out = self.agent(tokens, read_out=read_out)
+            mlm_logits = self.agent.mlm_head(out.hidden[:, 1:][valid]) if self.variant.mask_loss else None
+        dist = torch.distributions.Categorical(logits=out.logits.float())
         new_log_probs = dist.log_prob(mb["actions"])
         advantages = mb["advantages"]
         if self.cfg.norm_adv:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         policy_loss = clipped_surrogate(new_log_probs, mb["old_log_probs"], advantages, self.cfg.clip_eps)
-        value_loss = (out.value - mb["returns"]).pow(2).mean()  # L^VF, squared error
+        value_loss = (out.value.float() - mb["returns"]).pow(2).mean()  # L^VF, squared error
         entropy = dist.entropy().mean()  # S[pi_theta](o_t\mt)
         loss_ppo = policy_loss + self.cfg.value_coef * value_loss - self.cfg.entropy_coef * entropy
         log_ratio = new_log_probs - mb["old_log_probs"]
@@ -102,8 +106,7 @@ class PPOUpdate:
         }
         if not self.variant.mask_loss:
             return loss_ppo, terms
-        mlm_logits = self.agent.mlm_head(out.hidden[:, 1:][valid])  # (candidates, vocab)
-        terms["loss_mask"] = mask_loss(mlm_logits, mb["labels"].gather(1, positions)[valid])
+        terms["loss_mask"] = mask_loss(mlm_logits.float(), mb["labels"].gather(1, positions)[valid])  # candidates
         return terms["loss_mask"] + loss_ppo, terms  # eq. 4: L = L_ml + L_ppo
 
     def __call__(self, rollout: Rollout, device: torch.device) -> dict[str, float]:

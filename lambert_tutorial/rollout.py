@@ -10,6 +10,7 @@ from torch import nn
 
 from lambert_tutorial.agents import AgentOutput, cls_only
 from lambert_tutorial.envs import Episode, EpisodeTracker, TaskVectorEnv
+from lambert_tutorial.runtime import autocast
 from lambert_tutorial.tokenizer import TokenBatch, Tokenizer
 
 
@@ -30,8 +31,10 @@ class Rollout:
 class RolloutCollector:
     """Steps a TaskVectorEnv with an agent; keeps the current observations between updates."""
 
-    def __init__(self, envs: TaskVectorEnv, tokenizer: Tokenizer, agent: nn.Module, device: torch.device):
+    def __init__(self, envs: TaskVectorEnv, tokenizer: Tokenizer, agent: nn.Module, device: torch.device,
+                 precision: str = "fp32"):
         self.envs, self.tokenizer, self.agent, self.device = envs, tokenizer, agent, device
+        self.precision = precision  # fp32 | bf16 (autocast of the forward pass)
         self.tracker = EpisodeTracker(envs.num_envs)
         self.obs: dict | None = None
 
@@ -55,7 +58,9 @@ class RolloutCollector:
     def policy(self, obs: dict) -> tuple[TokenBatch, AgentOutput]:
         """pi_old and V on the observations; acting reads only [CLS], so BERT's last layer computes only it."""
         tokens = self.tokens(obs)
-        return tokens, self.agent(tokens, read_out=cls_only(tokens))
+        with autocast(self.device, self.precision):
+            out = self.agent(tokens, read_out=cls_only(tokens))
+        return tokens, AgentOutput(logits=out.logits.float(), value=out.value.float())
 
     @torch.no_grad()  # not inference_mode: the stored tensors feed autograd in the update
     def collect(self, n_steps: int) -> tuple[Rollout, list[Episode]]:

@@ -1,4 +1,4 @@
-"""The seeding helper, the device helper, and the choice of env processes."""
+"""The seeding helper, the device and precision helpers, and the choice of env processes."""
 
 from __future__ import annotations
 
@@ -29,6 +29,23 @@ def resolve_device(name: str = "auto") -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise ValueError("device 'cuda' requested but torch sees no CUDA GPU")
     return torch.device(name)
+
+
+PRECISIONS = ("auto", "fp32", "bf16")
+
+
+def resolve_precision(name: str, device: torch.device, model: str) -> str:
+    """'auto' -> bf16 autocast for the BERT models on cuda, else fp32 (on AVX2 CPUs bf16 runs slower: bench (a))."""
+    if name not in PRECISIONS:
+        raise ValueError(f"unknown precision {name!r}; choose {', '.join(PRECISIONS)}")
+    if name == "auto":
+        return "bf16" if device.type == "cuda" and model != "cnn-gru" else "fp32"
+    return name
+
+
+def autocast(device: torch.device, precision: str) -> torch.autocast:
+    """The forward pass in bf16 where `precision` says so; losses are then taken in fp32 by the caller."""
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
 ENV_PROCESS_CHOICES = ("auto", "on", "off")

@@ -156,3 +156,17 @@ def test_mask_loss_on_candidates_only_equals_the_loss_over_every_position(rollou
     with torch.no_grad():
         full = agent(Tokenizer().from_ids(samples["input_ids"]), need_mlm=True).mlm_logits  # (B, L, vocab)
     torch.testing.assert_close(terms["loss_mask"].detach(), mask_loss(full, samples["labels"]))
+
+
+@pytest.mark.parametrize("model", ["lambert", "cnn-gru"])
+def test_bf16_autocast_gives_fp32_losses_close_to_the_fp32_ones(rollout, model):
+    _, samples, fp32_loss, fp32_terms = one_step_gradients(model, rollout)
+    torch.manual_seed(1)
+    cfg = quick("multitask", model)
+    agent = make_agent(cfg.model, Tokenizer())
+    update = PPOUpdate(agent, Tokenizer(), VARIANTS[model], cfg.ppo, cfg.mask, torch.Generator(), precision="bf16")
+    loss, terms = update.minibatch_loss(samples)
+    assert loss.dtype == torch.float32 and all(t.dtype == torch.float32 for t in terms.values())
+    torch.testing.assert_close(loss, fp32_loss, atol=0.05, rtol=0.05)  # bf16 keeps ~3 significant digits
+    loss.backward()
+    assert all(p.grad is None or torch.isfinite(p.grad).all() for p in agent.parameters())
