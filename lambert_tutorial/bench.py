@@ -115,6 +115,19 @@ def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[s
     return result
 
 
+def bench_matmul(device, repeats: int, n: int = 1024) -> dict[str, float]:
+    """GFLOP/s of a square fp32 matrix product: what this machine's matrix units give at best (a roofline)."""
+    a, b = torch.randn(n, n, device=device), torch.randn(n, n, device=device)
+
+    def product():
+        for _ in range(10):
+            a @ b
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+
+    return summary([rate / 1e9 for rate in timed(product, repeats, 10 * 2 * n**3)])
+
+
 def bench_vector_env(cfg: ExperimentConfig, repeats: int, steps: int = 100) -> dict[str, dict]:
     """(e) env steps/s of the setting's N envs with random actions: in this process, or one subprocess each."""
     rng = np.random.default_rng(0)
@@ -190,6 +203,7 @@ def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: i
     result = {**machine(), "device": str(dev), "preset": preset}
     cfg = preset_config(preset, "multitask", "lambert", 0)
     cfg.device = device
+    result["matmul_gflops"] = bench_matmul(dev, repeats)
     result["lambert"] = bench_lambert_kernels(cfg, repeats, dev)
     result["vector_env_steps_per_s"] = bench_vector_env(cfg, repeats)
     result["end_to_end_env_steps_per_s"] = bench_end_to_end(preset, updates, device)
@@ -208,6 +222,7 @@ def table(result: dict) -> list[str]:
     row = lambda name, s: f"{name:<48} {s['median']:>9,.0f}   [{s['min']:,.0f} – {s['max']:,.0f}]"
     lines = [f"{result['processor']} x{result['cpu_count']}, torch {result['torch']}, {result['threads']} threads, "
              f"device {result['device']}, preset {result['preset']}", f"{'measure':<48} {'median':>9}   [min – max]"]
+    lines.append(row("fp32 matrix product 1024 x 1024, GFLOP/s", result["matmul_gflops"]))
     kernels = result["lambert"]
     lines.append(row("lamBERT update, samples/s (fwd+bwd+Adam)", kernels["update_samples_per_s"]))
     lines.append(row("  the same with bf16 autocast", kernels["update_bf16_samples_per_s"]))

@@ -12,7 +12,7 @@ import torch
 from lambert_tutorial.agents import VARIANTS, count_parameters, make_agent
 from lambert_tutorial.config import MODELS, PRESETS, SETTINGS, ModelConfig, preset_config
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT, make_env, make_vector_env
-from lambert_tutorial.runtime import ENV_PROCESS_CHOICES, seed_everything
+from lambert_tutorial.runtime import ENV_PROCESS_CHOICES, PRECISIONS, seed_everything
 from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
 
 
@@ -65,7 +65,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.env is not None:
         setattr(cfg.envs, args.setting, (args.env,))
     cfg.device = args.device
-    cfg.rollout.env_processes = args.env_processes
+    cfg.rollout.env_processes, cfg.precision = args.env_processes, args.precision
     train(cfg, args.out)
     return 0
 
@@ -171,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", type=env_id, help="override the setting's tasks with this one gymnasium id")
     p.add_argument("--env-processes", default="auto", choices=ENV_PROCESS_CHOICES,
                    help="step each env in its own subprocess; auto: with 4+ cores (results are the same)")
+    p.add_argument("--precision", default="auto", choices=PRECISIONS,
+                   help="forward pass in bf16 autocast or fp32; auto: bf16 for lamBERT on cuda")
     add_common(p)
     p.set_defaults(func=cmd_train)
 
