@@ -15,6 +15,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+from tqdm.auto import tqdm
 
 from lambert_tutorial.agents import VARIANTS, make_agent
 from lambert_tutorial.config import MODELS, ExperimentConfig, preset_config
@@ -74,6 +75,17 @@ class PlainTransformer(nn.Module):
         return self.policy_value(hidden[:, 0]).square().mean() + F.cross_entropy(mlm_logits, labels.flatten())
 
 
+def op_profile(fn: Callable[[], object], calls: int = 3, top: int = 8) -> list[dict]:
+    """Where the time of `fn` goes: the `top` operators by own time, as shares of the total (torch.profiler)."""
+    fn()
+    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as prof:
+        for _ in range(calls):
+            fn()
+    ops = sorted(prof.key_averages(), key=lambda op: op.self_cpu_time_total, reverse=True)
+    total = sum(op.self_cpu_time_total for op in ops)
+    return [{"op": op.key, "share": op.self_cpu_time_total / total} for op in ops[:top]]
+
+
 def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[str, dict]:
     """(a) forward+backward+step samples/s at minibatch B (ours in fp32 and bf16, the plain reference);
     (b) inference samples/s at the rollout batch N, as the rollout calls it."""
@@ -110,6 +122,7 @@ def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[s
         "plain_transformer_samples_per_s": summary(timed(
             lambda: step(plain.loss(plain_tokens, batch["labels"]), plain_optimizer), repeats, b)),
         "inference_samples_per_s": summary(timed(infer, repeats * 4, cfg.rollout.n_envs)),
+        "update_profile": op_profile(train_step("fp32")),
     }
     collector.envs.close()
     return result
@@ -145,13 +158,20 @@ def bench_vector_env(cfg: ExperimentConfig, repeats: int, steps: int = 100) -> d
     return result
 
 
-def training_fps(cfg: ExperimentConfig, updates: int) -> list[float]:
-    """Env steps/s of each update of a fresh run (rollout + update, as `train` logs it)."""
+def training_rows(cfg: ExperimentConfig, updates: int) -> list[dict]:
+    """The log rows of a fresh run of `updates` updates: fps, rollout_s and update_s as `train` measures them."""
     cfg.total_steps = updates * cfg.steps_per_update
     rows: list[dict] = []
     with tempfile.TemporaryDirectory() as out:
         train(cfg, Path(out), progress=False, on_update=rows.append)
-    return [row["fps"] for row in rows]
+    return rows
+
+
+def timing(rows: list[dict]) -> dict:
+    """Env steps/s over updates, and the median seconds of one update's rollout and of its PPO update."""
+    return {"env_steps_per_s": summary([row["fps"] for row in rows]),
+            "rollout_s": statistics.median(row["rollout_s"] for row in rows),
+            "update_s": statistics.median(row["update_s"] for row in rows)}
 
 
 def bench_end_to_end(preset: str, updates: int, device: str) -> dict[str, dict]:
@@ -160,7 +180,7 @@ def bench_end_to_end(preset: str, updates: int, device: str) -> dict[str, dict]:
     for model in MODELS:
         cfg = preset_config(preset, "multitask", model, 0)
         cfg.device = device
-        results[model] = summary(training_fps(cfg, updates))
+        results[model] = timing(training_rows(cfg, updates))
     return results
 
 
@@ -173,10 +193,11 @@ def bench_versus_torch_ac(updates: int, rounds: int, device: str) -> dict:
     for _ in range(rounds):
         cfg = preset_config("starter", "scratch", "cnn-gru", 1)
         cfg.envs.scratch, cfg.device = (GOTO_DOOR,), device
-        ours += training_fps(cfg, updates)
+        ours += training_rows(cfg, updates)
         theirs += baseline.fps(updates)
-    return {"ours_cnn_gru_fps": summary(ours), "torch_ac_fps": summary(theirs),
-            "ratio_of_medians": statistics.median(ours) / statistics.median(theirs)}
+    mine = timing(ours)
+    return {"ours_cnn_gru": mine, "torch_ac_fps": summary(theirs),
+            "ratio_of_medians": mine["env_steps_per_s"]["median"] / statistics.median(theirs)}
 
 
 def cpu_name() -> str:
@@ -196,21 +217,29 @@ def machine() -> dict:
             "threads": torch.get_num_threads()}
 
 
+def has_torch_ac() -> bool:
+    return importlib.util.find_spec("torch_ac") is not None
+
+
 def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: int = 2, repeats: int = 5,
-              rounds: int = 3, print_fn=print) -> dict:
+              rounds: int = 3, print_fn=print, progress: bool = True) -> dict:
     """Every figure of the benchmark; writes `out` (bench.json) and prints a table."""
     dev = resolve_device(device)
     result = {**machine(), "device": str(dev), "preset": preset}
     cfg = preset_config(preset, "multitask", "lambert", 0)
     cfg.device = device
-    result["matmul_gflops"] = bench_matmul(dev, repeats)
-    result["lambert"] = bench_lambert_kernels(cfg, repeats, dev)
-    result["vector_env_steps_per_s"] = bench_vector_env(cfg, repeats)
-    result["end_to_end_env_steps_per_s"] = bench_end_to_end(preset, updates, device)
-    if importlib.util.find_spec("torch_ac") is None:
-        result["versus_torch_ac"] = "skipped: torch-ac is not installed (pip install -e '.[bench]')"
-    else:
-        result["versus_torch_ac"] = bench_versus_torch_ac(updates, rounds, device)
+    stages = {
+        "matmul_gflops": lambda: bench_matmul(dev, repeats),
+        "lambert": lambda: bench_lambert_kernels(cfg, repeats, dev),
+        "vector_env_steps_per_s": lambda: bench_vector_env(cfg, repeats),
+        "end_to_end": lambda: bench_end_to_end(preset, updates, device),
+        "versus_torch_ac": lambda: bench_versus_torch_ac(updates, rounds, device) if has_torch_ac() else
+        "skipped: torch-ac is not installed (pip install -e '.[bench]')",
+    }
+    with tqdm(stages.items(), desc="bench", unit="stage", disable=not progress) as bar:
+        for name, stage in bar:
+            bar.set_postfix_str(name)
+            result[name] = stage()
     write_json(out, result)
     for line in table(result):
         print_fn(line)
@@ -230,16 +259,20 @@ def table(result: dict) -> list[str]:
     ratio = kernels["update_samples_per_s"]["median"] / kernels["plain_transformer_samples_per_s"]["median"]
     lines.append(f"{'  ratio ours / plain (medians)':<48} {ratio:>9.2f}")
     lines.append(row("lamBERT inference, samples/s (rollout batch)", kernels["inference_samples_per_s"]))
+    shares = ", ".join(f"{op['op'].removeprefix('aten::')} {op['share']:.0%}" for op in kernels["update_profile"][:5])
+    lines.append(f"  update time by operator: {shares}")
     envs = result["vector_env_steps_per_s"]
     lines.append(row("multitask envs, random actions, in process", envs["in_process"]))
     lines.append(row("  the same, one subprocess per env", envs["subprocesses"]))
-    for model, s in result["end_to_end_env_steps_per_s"].items():
-        lines.append(row(f"training env steps/s, multitask, {model}", s))
+    split = lambda t: f"   rollout {t['rollout_s']:.1f} s + update {t['update_s']:.1f} s"
+    for model, t in result["end_to_end"].items():
+        lines.append(row(f"training env steps/s, multitask, {model}", t["env_steps_per_s"]) + split(t))
     versus = result["versus_torch_ac"]
     if isinstance(versus, str):
         lines.append(f"versus torch-ac: {versus}")
     else:
-        lines.append(row("GoToDoor-5x5, ours cnn-gru env steps/s", versus["ours_cnn_gru_fps"]))
+        ours = versus["ours_cnn_gru"]
+        lines.append(row("GoToDoor-5x5, ours cnn-gru env steps/s", ours["env_steps_per_s"]) + split(ours))
         lines.append(row("GoToDoor-5x5, torch-ac env steps/s", versus["torch_ac_fps"]))
         lines.append(f"{'ratio ours / torch-ac (medians)':<48} {versus['ratio_of_medians']:>9.2f}")
     return lines

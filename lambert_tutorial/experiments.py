@@ -26,8 +26,8 @@ from lambert_tutorial.runlog import (
 from lambert_tutorial.runtime import resolve_device, resolve_precision, seed_everything, use_env_processes
 from lambert_tutorial.tokenizer import Tokenizer
 
-BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "loss_ppo", "loss_mask", "entropy",
-                "value_loss", "approx_kl", "clip_frac")
+BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "rollout_s", "update_s", "loss_ppo",
+                "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac")
 SWEEP_ORDER = ("multitask", "scratch", "transfer")  # transfer starts from the multitask runs
 SEEDS = (0, 1, 2)  # the paper's three seeds per model
 
@@ -177,6 +177,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
             while n_updates < total_updates:
                 start = time.perf_counter()
                 rollout, episodes = collector.collect(cfg.rollout.n_steps)
+                rollout_s = time.perf_counter() - start
                 try:
                     terms = update(rollout, device)
                 except FloatingPointError as e:  # raised before anything is written: the last checkpoint stays
@@ -187,6 +188,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
                 wall_s += elapsed
                 row = {"update": n_updates, "step": n_updates * cfg.steps_per_update,
                        "fps": cfg.steps_per_update / elapsed, "wall_s": wall_s,
+                       "rollout_s": rollout_s, "update_s": elapsed - rollout_s,
                        **episode_stats(episodes, cfg.env_ids), **terms}
                 log.append(row)
                 save_checkpoint(ckpt_path, {**run_state(update, collector), "update": n_updates, "step": row["step"],

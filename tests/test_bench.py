@@ -12,15 +12,20 @@ def test_bench_runs_on_the_quick_preset_and_writes_json(tmp_path, monkeypatch):
 
     calls = []
     monkeypatch.setattr(bench, "bench_versus_torch_ac", lambda updates, rounds, device: calls.append(rounds) or {
-        "ours_cnn_gru_fps": summary([2.0]), "torch_ac_fps": summary([1.0]), "ratio_of_medians": 2.0})
+        "ours_cnn_gru": {"env_steps_per_s": summary([2.0]), "rollout_s": 1.0, "update_s": 0.5},
+        "torch_ac_fps": summary([1.0]), "ratio_of_medians": 2.0})
     lines = []
     result = run_bench(tmp_path / "bench.json", device="cpu", preset="quick", updates=1, repeats=2, rounds=1,
-                       print_fn=lines.append)
+                       print_fn=lines.append, progress=False)
     saved = json.loads((tmp_path / "bench.json").read_text())
     assert saved["device"] == "cpu" and saved["torch"] and saved["threads"] >= 1
     assert saved["lambert"]["update_samples_per_s"]["n"] == 2
-    assert set(saved["end_to_end_env_steps_per_s"]) == {"lambert", "lambert-noml", "cnn-gru"}
-    assert all(s["median"] > 0 for s in saved["end_to_end_env_steps_per_s"].values())
+    assert set(saved["end_to_end"]) == {"lambert", "lambert-noml", "cnn-gru"}
+    for t in saved["end_to_end"].values():
+        assert t["env_steps_per_s"]["median"] > 0 and t["rollout_s"] > 0 and t["update_s"] > 0
+    assert [op["share"] for op in saved["lambert"]["update_profile"]] == sorted(
+        (op["share"] for op in saved["lambert"]["update_profile"]), reverse=True)
+    assert {"in_process", "subprocesses"} == set(saved["vector_env_steps_per_s"])
     if calls:  # torch-ac installed: the A/B comparison is in the table
         assert any("ratio ours / torch-ac" in line for line in lines)
     assert lines == table(result) and len(lines) >= 7

@@ -95,7 +95,7 @@ def test_a_row_logged_after_the_last_checkpoint_is_not_duplicated(tmp_path):
     cfg = quick("scratch", "cnn-gru")
     run = train(cfg, tmp_path, progress=False)
     with open(run / "log.csv", "a") as f:  # as if killed between writing row 3 and its checkpoint
-        f.write("3,192,0.5,1,1,1,0,,0,0,0,0,0.5\n")
+        f.write("3,192,0.5,1,1,1,0.5,0.5,0,,0,0,0,0,0.5\n")
     cfg.total_steps = 3 * cfg.steps_per_update
     train(cfg, tmp_path, progress=False)
     rows = read_log(run)

@@ -129,7 +129,7 @@ def test_a_run_killed_three_times_ends_bit_identical_to_an_uninterrupted_one(tmp
         assert_same(final[part], expected[part], part)
     rows, expected_rows = read_log(run), read_log(tmp_path / "reference" / "scratch" / "lambert" / "seed0")
     assert [r["update"] for r in rows] == [str(u) for u in range(1, UPDATES + 1)]
-    timing = ("fps", "wall_s")
+    timing = ("fps", "wall_s", "rollout_s", "update_s")
     assert [{k: v for k, v in r.items() if k not in timing} for r in rows] == \
            [{k: v for k, v in r.items() if k not in timing} for r in expected_rows]
 
