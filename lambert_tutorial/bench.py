@@ -259,7 +259,8 @@ def table(result: dict) -> list[str]:
     ratio = kernels["update_samples_per_s"]["median"] / kernels["plain_transformer_samples_per_s"]["median"]
     lines.append(f"{'  ratio ours / plain (medians)':<48} {ratio:>9.2f}")
     lines.append(row("lamBERT inference, samples/s (rollout batch)", kernels["inference_samples_per_s"]))
-    shares = ", ".join(f"{op['op'].removeprefix('aten::')} {op['share']:.0%}" for op in kernels["update_profile"][:5])
+    short = lambda op: op.removeprefix("aten::").replace("_scaled_dot_product_flash_attention_for_cpu", "attention")
+    shares = ", ".join(f"{short(op['op'])} {op['share']:.0%}" for op in kernels["update_profile"][:5])
     lines.append(f"  update time by operator: {shares}")
     envs = result["vector_env_steps_per_s"]
     lines.append(row("multitask envs, random actions, in process", envs["in_process"]))

@@ -167,8 +167,8 @@ def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> 
 
 PRESETS = {"quick": quick, "small": small, "paper": paper, "starter": starter}
 # Steps per run of the small preset, sized from measured CPU throughput (`lambert-tutorial bench`, README
-# "Presets"): lamBERT trains at ~68 env steps/s on 2 cores, ~2 min per 8064-step update, so 125 updates per
-# model and seed; the whole `reproduce --preset small` (3 settings x 3 models x 3 seeds) takes about 26 hours.
+# "Presets"): lamBERT trains at ~83 env steps/s on 2 cores, ~1.6 min per 8064-step update, so 125 updates per
+# model and seed; the whole `reproduce --preset small` (3 settings x 3 models x 3 seeds) takes about 20 hours.
 SMALL_STEPS = {"scratch": 403_200, "multitask": 403_200, "transfer": 201_600}
 PAPER_STEPS = 4_032_000  # not given in the paper; 500 updates of 8064 steps
 
