@@ -22,7 +22,7 @@ from lambert_tutorial.config import MODELS, ExperimentConfig, preset_config
 from lambert_tutorial.envs import GOTO_DOOR, N_ACTIONS, make_vector_env
 from lambert_tutorial.experiments import train
 from lambert_tutorial.ppo import PPOUpdate
-from lambert_tutorial.rollout import Rollout, RolloutCollector
+from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlog import write_json
 from lambert_tutorial.runtime import resolve_device, seed_everything
 from lambert_tutorial.tokenizer import TokenBatch, Tokenizer
@@ -42,16 +42,6 @@ def timed(fn: Callable[[], object], repeats: int, per_call: int) -> list[float]:
         fn()
         rates.append(per_call / (time.perf_counter() - start))
     return rates
-
-
-def real_rollout(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, device) -> Rollout:
-    """One rollout of the config's envs, so that benchmarks see real token sequences."""
-    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs)
-    collector = RolloutCollector(envs, tokenizer, agent, device)
-    collector.reset(cfg.seed)
-    rollout, _ = collector.collect(cfg.rollout.n_steps)
-    envs.close()
-    return rollout
 
 
 class PlainTransformer(nn.Module):
@@ -93,7 +83,11 @@ def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[s
     tokenizer = Tokenizer()
     agent = make_agent(cfg.model, tokenizer).to(device)
     update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
-    samples = {k: v.to(device) for k, v in update.samples(real_rollout(cfg, agent, tokenizer, device)).items()}
+    collector = RolloutCollector(make_vector_env(cfg.env_ids, cfg.rollout.n_envs), tokenizer, agent, device)
+    collector.reset(cfg.seed)
+    rollout, _ = collector.collect(cfg.rollout.n_steps)  # real token sequences to time on
+    collector.envs.close()
+    samples = {k: v.to(device) for k, v in update.samples(rollout).items()}
     batch = {k: v[:cfg.ppo.minibatch_size] for k, v in samples.items()}
 
     def step(loss: torch.Tensor, optimizer: torch.optim.Optimizer) -> None:
@@ -102,21 +96,21 @@ def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[s
         optimizer.step()
 
     def train_step(precision: str) -> Callable[[], None]:
-        update.precision = precision
-        return lambda: step(update.minibatch_loss(batch)[0], update.optimizer)
+        def run() -> None:
+            update.precision = precision
+            step(update.minibatch_loss(batch)[0], update.optimizer)
+        return run
 
     plain = PlainTransformer(cfg, tokenizer).to(device)
     plain_optimizer = torch.optim.Adam(plain.parameters())
     plain_tokens = tokenizer.from_ids(batch["input_ids"])
-    collector = RolloutCollector(make_vector_env(cfg.env_ids, cfg.rollout.n_envs), tokenizer, agent, device)
-    observations = collector.envs.reset(cfg.seed)
 
     def infer():
         with torch.no_grad():
-            collector.policy(observations)
+            collector.policy(collector.obs)  # the observations the rollout ended on
 
     b = cfg.ppo.minibatch_size
-    result = {
+    return {
         "update_samples_per_s": summary(timed(train_step("fp32"), repeats, b)),
         "update_bf16_samples_per_s": summary(timed(train_step("bf16"), repeats, b)),
         "plain_transformer_samples_per_s": summary(timed(
@@ -124,8 +118,6 @@ def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[s
         "inference_samples_per_s": summary(timed(infer, repeats * 4, cfg.rollout.n_envs)),
         "update_profile": op_profile(train_step("fp32")),
     }
-    collector.envs.close()
-    return result
 
 
 def bench_matmul(device, repeats: int, n: int = 1024) -> dict[str, float]:
