@@ -67,7 +67,8 @@ class LambertAgent(nn.Module):
 
     def __init__(self, cfg: ModelConfig, tokenizer: Tokenizer, n_actions: int = N_ACTIONS):
         super().__init__()
-        self.encoder = BertEncoder(cfg.bert, tokenizer.vocab_size, tokenizer.seq_len)
+        shared = tokenizer.shared_embedding_ids() if cfg.bert.shared_embeddings else None
+        self.encoder = BertEncoder(cfg.bert, tokenizer.vocab_size, tokenizer.seq_len, shared)
         self.heads = ActorCriticHeads(cfg.bert.d_model, cfg.heads, n_actions)
         self.mlm_head = MLMHead(cfg.bert, tokenizer.vocab_size)
 

@@ -13,10 +13,16 @@ from lambert_tutorial.tokenizer import TokenBatch
 
 
 class Embeddings(nn.Module):
-    """Token + position + segment embeddings, summed, then LayerNorm (paper sec. 3.2.1)."""
+    """Token + position + segment embeddings, summed, then LayerNorm (paper sec. 3.2.1).
 
-    def __init__(self, cfg: BertConfig, vocab_size: int, max_len: int):
+    `embedding_ids` (vocab,): the row of the token table each id reads (Tokenizer.shared_embedding_ids), so that
+    a word and the vision token of the same color or object can share one vector; None: every id its own row.
+    """
+
+    def __init__(self, cfg: BertConfig, vocab_size: int, max_len: int, embedding_ids: torch.Tensor | None = None):
         super().__init__()
+        ids = torch.arange(vocab_size) if embedding_ids is None else embedding_ids
+        self.register_buffer("embedding_ids", ids, persistent=False)
         self.token = nn.Embedding(vocab_size, cfg.d_model)
         self.position = nn.Embedding(max_len, cfg.d_model)
         self.segment = nn.Embedding(2, cfg.d_model)
@@ -24,7 +30,7 @@ class Embeddings(nn.Module):
         self.dropout = nn.Dropout(cfg.dropout)
 
     def forward(self, tokens: TokenBatch) -> torch.Tensor:
-        x = self.token(tokens.input_ids) + self.position(tokens.position_ids) + self.segment(tokens.segment_ids)
+        x = self.token(self.embedding_ids[tokens.input_ids]) + self.position(tokens.position_ids) + self.segment(tokens.segment_ids)
         return self.dropout(self.norm(x))  # (B, L, d)
 
 
@@ -69,7 +75,10 @@ class MultiHeadSelfAttention(nn.Module):
 
 
 class EncoderLayer(nn.Module):
-    """Post-LayerNorm transformer block as in BERT: x = LN(x + Attn(x)); x = LN(x + FFN(x))."""
+    """Post-LayerNorm block as in BERT: x = LN(x + Attn(x)); x = LN(x + FFN(x)).
+
+    With `cfg.pre_ln`: x = x + Attn(LN(x)); x = x + FFN(LN(x)) (the encoder then adds a final LayerNorm).
+    """
 
     def __init__(self, cfg: BertConfig):
         super().__init__()
@@ -78,24 +87,30 @@ class EncoderLayer(nn.Module):
         self.ffn = nn.Sequential(nn.Linear(cfg.d_model, cfg.d_ff), nn.GELU(), nn.Linear(cfg.d_ff, cfg.d_model))
         self.norm2 = nn.LayerNorm(cfg.d_model)
         self.dropout = nn.Dropout(cfg.dropout)
+        self.pre_ln = cfg.pre_ln
 
     def forward(self, x: torch.Tensor, pad_mask: torch.Tensor, need_weights: bool = False,
                 rows: torch.Tensor | None = None):
         """x (B, L, d) -> (B, L, d); with `rows` (B, R) positions, only those rows are computed: (B, R, d)."""
-        queries = None if rows is None else x.gather(1, rows[..., None].expand(-1, -1, x.shape[-1]))
-        attended, weights = self.attention(x, pad_mask, need_weights, queries)
-        x = self.norm1((x if rows is None else queries) + self.dropout(attended))
-        x = self.norm2(x + self.dropout(self.ffn(x)))
-        return x, weights
+        pick = (lambda t: t) if rows is None else (lambda t: t.gather(1, rows[..., None].expand(-1, -1, t.shape[-1])))
+        if self.pre_ln:
+            h = self.norm1(x)
+            attended, weights = self.attention(h, pad_mask, need_weights, None if rows is None else pick(h))
+            x = pick(x) + self.dropout(attended)
+            return x + self.dropout(self.ffn(self.norm2(x))), weights
+        attended, weights = self.attention(x, pad_mask, need_weights, None if rows is None else pick(x))
+        x = self.norm1(pick(x) + self.dropout(attended))
+        return self.norm2(x + self.dropout(self.ffn(x))), weights
 
 
 class BertEncoder(nn.Module):
     """Embeddings and `n_layers` blocks; returns the last hidden states and, on request, every layer's weights."""
 
-    def __init__(self, cfg: BertConfig, vocab_size: int, max_len: int):
+    def __init__(self, cfg: BertConfig, vocab_size: int, max_len: int, embedding_ids: torch.Tensor | None = None):
         super().__init__()
-        self.embeddings = Embeddings(cfg, vocab_size, max_len)
+        self.embeddings = Embeddings(cfg, vocab_size, max_len, embedding_ids)
         self.layers = nn.ModuleList(EncoderLayer(cfg) for _ in range(cfg.n_layers))
+        self.final_norm = nn.LayerNorm(cfg.d_model) if cfg.pre_ln else nn.Identity()  # pre-LN's residual stream
 
     def forward(self, tokens: TokenBatch, need_weights: bool = False, read_out: torch.Tensor | None = None):
         """-> (hidden (B, L, d), list of n_layers weights (B, heads, L, L), empty unless need_weights).
@@ -110,7 +125,7 @@ class BertEncoder(nn.Module):
             x, weights = layer(x, tokens.pad_mask, need_weights, read_out if last else None)
             if need_weights:
                 attentions.append(weights)
-        return x, attentions
+        return self.final_norm(x), attentions
 
 
 class MLMHead(nn.Module):

@@ -10,10 +10,14 @@ from pathlib import Path
 import torch
 
 from lambert_tutorial.agents import VARIANTS, count_parameters, make_agent
-from lambert_tutorial.config import MODELS, PRESETS, SETTINGS, ModelConfig, preset_config
+from lambert_tutorial.config import MODELS, PRESETS, SETTINGS, ModelConfig, apply_override, preset_config
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT, make_env, make_vector_env
 from lambert_tutorial.runtime import ENV_PROCESS_CHOICES, PRECISIONS, seed_everything
 from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
+
+
+EVAL_EPISODES = 1000  # per run and mission kind: the standard error of a mean return is then about 0.015
+QUICK_EVAL_EPISODES = 16  # the quick preset shows the pipeline, not numbers
 
 
 class Parser(argparse.ArgumentParser):
@@ -66,19 +70,19 @@ def cmd_train(args: argparse.Namespace) -> int:
         setattr(cfg.envs, args.setting, (args.env,))
     cfg.device = args.device
     cfg.rollout.env_processes, cfg.precision = args.env_processes, args.precision
+    for assignment in args.set:
+        apply_override(cfg, assignment)
     train(cfg, args.out)
     return 0
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from lambert_tutorial.evaluate import evaluate
-    from lambert_tutorial.experiments import run_dir, sweep
     from lambert_tutorial.results import make_figures
+    from lambert_tutorial.sweep import default_jobs, sweep
 
-    sweep(args.preset, args.out, seeds=args.seeds, device=args.device)
-    for model in MODELS:  # the per-instruction figure is of the multitask setting
-        for seed in args.seeds:
-            evaluate(run_dir(args.out, "multitask", model, seed), args.episodes, args.device)
+    episodes = args.episodes or (QUICK_EVAL_EPISODES if args.preset == "quick" else EVAL_EPISODES)
+    sweep(args.preset, args.out, seeds=args.seeds, jobs=args.jobs or default_jobs(), episodes=episodes,
+          device=args.device, overrides=tuple(args.set))
     for path in make_figures(args.out, args.out / "figures"):
         print(f"wrote {path}")
     return 0
@@ -88,8 +92,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from lambert_tutorial.evaluate import evaluate
 
     result = evaluate(args.run, args.episodes, args.device)
-    for phrase, stats in result["per_phrase"].items():
-        print(f"{phrase!r:>20}: {stats['mean']:.3f} over {stats['episodes']} episodes")
+    print(f"{'':>20}  return  counterfactual  gap (the reading)")
+    for level in ("per_phrase", "per_task"):
+        for name, stats in result[level].items():
+            print(f"{name!r:>20}: {stats['mean']:6.3f}  {stats['counterfactual']:14.3f}  {stats['gap']:+.3f}"
+                  f"   over {stats['episodes']} episodes")
     print(f"wrote {args.run / 'per_mission.json'}")
     return 0
 
@@ -173,6 +180,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="step each env in its own subprocess; auto: with 4+ cores (results are the same)")
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="forward pass in bf16 autocast or fp32; auto: bf16 for lamBERT on cuda")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="set any config field, e.g. --set ppo.lr=1e-3 --set rollout.n_envs=32 (repeatable)")
     add_common(p)
     p.set_defaults(func=cmd_train)
 
@@ -180,11 +189,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="small", choices=list(PRESETS))
     p.add_argument("--out", type=writable_dir, required=True)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--episodes", type=positive_int, default=300, help="evaluation episodes per multitask run")
+    p.add_argument("--episodes", type=positive_int,
+                   help=f"evaluation episodes per run and mission kind (default: {EVAL_EPISODES}; quick preset "
+                        f"{QUICK_EVAL_EPISODES})")
+    p.add_argument("--jobs", type=positive_int,
+                   help="runs trained at once, the threads divided between them (default: one per core)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="set a config field of every run, as for train")
     add_common(p)
     p.set_defaults(func=cmd_reproduce)
 
-    p = commands.add_parser("evaluate", help="reward per verb phrase of a run, to RUN/per_mission.json")
+    p = commands.add_parser("evaluate", help="reward per verb phrase of a run, and under counterfactual missions, "
+                                             "to RUN/per_mission.json")
     p.add_argument("--run", type=existing_dir, required=True, help="a run directory (holding checkpoint.pt)")
     p.add_argument("--episodes", type=positive_int, default=300)
     add_common(p)

@@ -17,6 +17,8 @@ class BertConfig:
     n_layers: int = 3  # paper Table 1
     d_ff: int = 256  # 4 * d_model, the BERT convention (not given in the paper)
     dropout: float = 0.0  # none: dropout noise would leak into the PPO ratio pi_theta / pi_old
+    shared_embeddings: bool = False  # True: 'red' and 'color:red', 'door' and 'type:door' share one embedding
+    pre_ln: bool = False  # False: BERT's post-LayerNorm blocks; True: LayerNorm before each sublayer (+ a final one)
 
 
 @dataclass
@@ -95,7 +97,20 @@ class PPOConfig:
     lr: float = 3e-4  # not given; the usual Adam rate for a small transformer under PPO
     adam_eps: float = 1e-5  # CleanRL's PPO value; a larger eps damps early Adam steps
     max_grad_norm: float = 0.5  # not given; rl-starter-files' and CleanRL's value
+    grad_clip: str = "joint"  # joint: one clip over grad(L_ml + L_ppo); ppo: only grad(L_ppo) clipped, grad(L_ml) added
+    warmup_steps: int = 0  # linear lr warmup over this many gradient steps (0: none); post-LN BERTs often need one
     norm_adv: bool = True  # advantages normalised per minibatch (CleanRL); scale-free across tasks
+
+
+GRAD_CLIPS = ("joint", "ppo")
+
+
+@dataclass
+class ProbeConfig:
+    """The reading probe of the training log: return under true and counterfactual missions (evaluate.py)."""
+
+    every: int = 2  # updates between probes (0: never); a probe costs ~2-3% of an update
+    episodes: int = 64  # per probe and mission kind, split over the tasks; a few dozen per task
 
 
 @dataclass
@@ -113,6 +128,7 @@ class ExperimentConfig:
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     mask: MaskConfig = field(default_factory=MaskConfig)
+    probe: ProbeConfig = field(default_factory=ProbeConfig)
 
     @property
     def steps_per_update(self) -> int:
@@ -138,6 +154,7 @@ def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
         setting, model, seed, "quick", total_steps=128,
         rollout=RolloutConfig(n_envs=4, n_steps=16),  # tiny, so that every CLI path runs in the test suite
         ppo=PPOConfig(epochs=2, minibatch_size=32),  # 2 epochs x 2 minibatches: still exercises the update loop
+        probe=ProbeConfig(every=1, episodes=4),  # every update, so that the tests see the probe columns filled
     )
 
 
@@ -178,6 +195,41 @@ def preset_config(preset: str, setting: str, model: str, seed: int) -> Experimen
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}")
     return PRESETS[preset](setting, model, seed)
+
+
+def _parse_value(text: str, hint, name: str):
+    """A command-line value as the field's type; ValueError naming the field and the value."""
+    try:
+        if hint is bool:
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError
+            return text.lower() in ("true", "1")
+        if get_origin(hint) is tuple:
+            return tuple(int(v) for v in text.split(","))
+        if hint == (float | None):
+            return None if text.lower() == "none" else float(text)
+        return hint(text)
+    except ValueError:
+        raise ValueError(f"--set {name}={text}: not a valid {getattr(hint, '__name__', hint)}") from None
+
+
+def apply_override(cfg: ExperimentConfig, assignment: str) -> None:
+    """Set one field from 'section.field=value' (e.g. 'ppo.lr=1e-3'), checked against the dataclasses."""
+    name, sep, text = assignment.partition("=")
+    if not sep:
+        raise ValueError(f"--set {assignment!r}: expected section.field=value, e.g. ppo.lr=1e-3")
+    *path, leaf = name.strip().split(".")
+    target = cfg
+    for part in path:
+        child = getattr(target, part, None)
+        if not is_dataclass(child):
+            raise ValueError(f"--set {name}: {part!r} is not a config section")
+        target = child
+    hints = get_type_hints(type(target))
+    if leaf not in hints or is_dataclass(hints[leaf]):
+        known = ", ".join(f.name for f in fields(target) if not is_dataclass(hints[f.name]))
+        raise ValueError(f"--set {name}: unknown field {leaf!r}; {type(target).__name__} has {known}")
+    setattr(target, leaf, _parse_value(text.strip(), hints[leaf], name))
 
 
 def to_dict(cfg: ExperimentConfig) -> dict:

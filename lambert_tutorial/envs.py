@@ -70,12 +70,44 @@ class ImageAndMission(gym.ObservationWrapper):
         return {"image": observation["image"], "mission": observation["mission"]}
 
 
-def make_env(env_id: str, render_mode: str | None = None) -> gym.Env:
-    """One MiniGrid task by its gymnasium id, observing image + mission."""
+class CounterfactualMission(gym.Wrapper):
+    """The agent is told to go to another door or object of the same scene; the reward still follows the true one.
+
+    Every mission ends in '<color> <object>'. At each reset the wrapper picks, with its own RNG seeded by the reset
+    seed, an object or door of the scene whose (color, type) differs from the target's, and rewrites the mission's
+    last two words to name it. An agent that ignores the instruction earns the same as under the true mission; one
+    that reads it goes to the wrong place. A scene whose every object looks like the target keeps its mission.
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.rng = np.random.default_rng(0)
+        self.mission = ""
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        obs, info = self.env.reset(seed=seed, options=options)
+        phrase, color, kind = obs["mission"].rsplit(" ", 2)
+        others = sorted({(o.color, o.type) for o in self.env.unwrapped.grid.grid
+                         if o is not None and o.type in OBJECT_WORDS} - {(color, kind)})
+        if others:
+            color, kind = others[self.rng.integers(len(others))]
+        self.mission = f"{phrase} {color} {kind}"
+        return {**obs, "mission": self.mission}, info
+
+    def step(self, action):
+        obs, *rest = self.env.step(action)
+        return {**obs, "mission": self.mission}, *rest
+
+
+def make_env(env_id: str, render_mode: str | None = None, counterfactual: bool = False) -> gym.Env:
+    """One MiniGrid task by its gymnasium id, observing image + mission (a counterfactual one if asked)."""
     if not env_id.startswith("MiniGrid-") or env_id not in gym.registry:
         raise ValueError(f"unknown MiniGrid environment id {env_id!r}")
     # the passive env checker only warns about API misuse, and costs time on every step
-    return ImageAndMission(gym.make(env_id, render_mode=render_mode, disable_env_checker=True))
+    env = ImageAndMission(gym.make(env_id, render_mode=render_mode, disable_env_checker=True))
+    return CounterfactualMission(env) if counterfactual else env
 
 
 def episode_seed(seed: int, env_index: int, episode: int) -> int:
@@ -103,7 +135,7 @@ class TaskVectorEnv:
     all envs is (episode counter, actions since reset) per env: small, exact, and restorable on resume.
     """
 
-    def __init__(self, env_ids: Sequence[str], n_envs: int, asynchronous: bool = False):
+    def __init__(self, env_ids: Sequence[str], n_envs: int, asynchronous: bool = False, counterfactual: bool = False):
         self.env_ids = tuple(env_ids)
         if not self.env_ids:
             raise ValueError("need at least one environment id")
@@ -111,7 +143,7 @@ class TaskVectorEnv:
             raise ValueError(
                 f"n_envs={n_envs} must be a positive multiple of the number of tasks ({len(self.env_ids)})")
         self.task_of = np.repeat(np.arange(len(self.env_ids)), n_envs // len(self.env_ids))  # (n_envs,)
-        fns = [partial(make_env, self.env_ids[t]) for t in self.task_of]
+        fns = [partial(make_env, self.env_ids[t], counterfactual=counterfactual) for t in self.task_of]
         if asynchronous:  # without shared memory: gymnasium's shared Text buffer gave back placeholder missions
             self.envs = gym.vector.AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED, shared_memory=False)
         else:
@@ -160,9 +192,13 @@ class TaskVectorEnv:
         self.envs.close()
 
 
-def make_vector_env(env_ids: Sequence[str], n_envs: int, asynchronous: bool = False) -> TaskVectorEnv:
-    """`n_envs` sub-envs, `n_envs / len(env_ids)` per task, so every step gives equal samples of each task."""
-    return TaskVectorEnv(env_ids, n_envs, asynchronous)
+def make_vector_env(env_ids: Sequence[str], n_envs: int, asynchronous: bool = False,
+                    counterfactual: bool = False) -> TaskVectorEnv:
+    """`n_envs` sub-envs, `n_envs / len(env_ids)` per task, so every step gives equal samples of each task.
+
+    `counterfactual=True`: every env tells the agent of another door or object of its scene (CounterfactualMission).
+    """
+    return TaskVectorEnv(env_ids, n_envs, asynchronous, counterfactual)
 
 
 class Episode(NamedTuple):

@@ -30,12 +30,17 @@ def load_run(run: Path, device: torch.device) -> tuple[ExperimentConfig, torch.n
     return cfg, agent.eval(), tokenizer
 
 
-def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: int, device) -> list[Episode]:
-    """The first `ceil(episodes / n_envs)` episodes of each env, acting with the sampled policy as in training."""
+def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: int, device,
+                  counterfactual: bool = False) -> list[Episode]:
+    """The first `ceil(episodes / n_envs)` episodes of each env, acting with the sampled policy as in training.
+
+    The scenes depend only on the run's seed, so `counterfactual=True` plays the same scenes under missions that
+    name another door or object of each (envs.CounterfactualMission).
+    """
     n_tasks = len(cfg.env_ids)
     n_envs = n_tasks * max(1, min(cfg.rollout.n_envs, episodes) // n_tasks)
     quota = math.ceil(episodes / n_envs)
-    envs = make_vector_env(cfg.env_ids, n_envs)
+    envs = make_vector_env(cfg.env_ids, n_envs, counterfactual=counterfactual)
     collector = RolloutCollector(envs, tokenizer, agent, device)
     collector.reset(cfg.seed + EVAL_SEED_OFFSET)
     per_env: dict[int, list[Episode]] = defaultdict(list)
@@ -47,25 +52,57 @@ def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: 
     return [e for i in range(n_envs) for e in per_env[i][:quota]]  # equal episodes per env: no short-episode bias
 
 
-def summarize(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict:
-    """Mean return per verb phrase and per task."""
-    by_phrase, by_task = defaultdict(list), defaultdict(list)
+def group_returns(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict[str, dict[str, list[float]]]:
+    """Returns grouped by verb phrase and by task."""
+    groups: dict[str, dict[str, list[float]]] = {"per_phrase": defaultdict(list), "per_task": defaultdict(list)}
     for e in episodes:
-        by_phrase[verb_phrase(e.mission)].append(e.ret)
-        by_task[task_name(env_ids[e.task])].append(e.ret)
-    stats = lambda groups: {k: {"mean": float(np.mean(v)), "episodes": len(v)} for k, v in sorted(groups.items())}
-    return {"episodes": len(episodes), "return_mean": float(np.mean([e.ret for e in episodes])),
-            "per_phrase": stats(by_phrase), "per_task": stats(by_task)}
+        groups["per_phrase"][verb_phrase(e.mission)].append(e.ret)
+        groups["per_task"][task_name(env_ids[e.task])].append(e.ret)
+    return groups
+
+
+def summarize(episodes: list[Episode], counterfactual: list[Episode], env_ids: tuple[str, ...]) -> dict:
+    """Mean return per verb phrase and per task, beside it the counterfactual mean and the gap (the reading)."""
+    true, false = group_returns(episodes, env_ids), group_returns(counterfactual, env_ids)
+    result = {"episodes": len(episodes), "return_mean": float(np.mean([e.ret for e in episodes])),
+              "counterfactual_mean": float(np.mean([e.ret for e in counterfactual]))}
+    for level in ("per_phrase", "per_task"):
+        result[level] = {}
+        for key, returns in sorted(true[level].items()):
+            mean, cf = float(np.mean(returns)), float(np.mean(false[level][key]))
+            result[level][key] = {"mean": mean, "episodes": len(returns), "counterfactual": cf, "gap": mean - cf}
+    return result
 
 
 def evaluate(run: Path, episodes: int, device: str = "auto") -> dict:
-    """Play `episodes` episodes with the run's final model; write and return per_mission.json's content."""
+    """Play `episodes` episodes with the run's final model, and the same scenes under counterfactual missions;
+    write and return per_mission.json's content."""
     run = Path(run)
     dev = resolve_device(device)
     cfg, agent, tokenizer = load_run(run, dev)
     seed_everything(cfg.seed + EVAL_SEED_OFFSET)
     with torch.inference_mode():
-        result = summarize(play_episodes(cfg, agent, tokenizer, episodes, dev), cfg.env_ids)
+        true = play_episodes(cfg, agent, tokenizer, episodes, dev)
+        false = play_episodes(cfg, agent, tokenizer, episodes, dev, counterfactual=True)
+    result = summarize(true, false, cfg.env_ids)
     result["policy"] = "sampled from pi(.|o), as when acting in training"
+    result["counterfactual"] = ("the same scenes, the mission naming another door or object present in each; "
+                                "the reward still by the true target")
     write_json(run / "per_mission.json", result)
     return result
+
+
+def reading_probe(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: int, device) -> dict[str, float]:
+    """Mean return per task under the true and under counterfactual missions, on fixed evaluation scenes.
+
+    For the training log: its sampling RNG is a fork seeded apart, so the training streams (and resume) are
+    untouched and every probe of a run plays the same scenes.
+    """
+    row = {}
+    with torch.random.fork_rng(), torch.no_grad():
+        torch.manual_seed(cfg.seed + EVAL_SEED_OFFSET)
+        for prefix, counterfactual in (("eval_return", False), ("cf_return", True)):
+            played = play_episodes(cfg, agent, tokenizer, episodes, device, counterfactual=counterfactual)
+            for task, returns in group_returns(played, cfg.env_ids)["per_task"].items():
+                row[f"{prefix}/{task}"] = float(np.mean(returns))
+    return row

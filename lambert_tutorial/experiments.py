@@ -1,4 +1,4 @@
-"""Training runs (Algorithm 1 end to end), their directories, and the sweep of the paper's experiments."""
+"""Training runs (Algorithm 1 end to end) and their directories; resume, transfer, the reading probe."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import itertools
 import math
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +14,9 @@ import torch
 from tqdm.auto import tqdm
 
 from lambert_tutorial.agents import VARIANTS, make_agent
-from lambert_tutorial.config import MODELS, ExperimentConfig, preset_config, to_dict
+from lambert_tutorial.config import GRAD_CLIPS, ExperimentConfig, to_dict
 from lambert_tutorial.envs import Episode, make_env, make_vector_env, task_name
+from lambert_tutorial.evaluate import reading_probe
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlock import RunError, RunLock
@@ -28,8 +29,6 @@ from lambert_tutorial.tokenizer import Tokenizer
 
 BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "rollout_s", "update_s", "loss_ppo",
                 "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac")
-SWEEP_ORDER = ("multitask", "scratch", "transfer")  # transfer starts from the multitask runs
-SEEDS = (0, 1, 2)  # the paper's three seeds per model
 
 
 def run_dir(out: Path, setting: str, model: str, seed: int) -> Path:
@@ -38,7 +37,9 @@ def run_dir(out: Path, setting: str, model: str, seed: int) -> Path:
 
 
 def log_columns(cfg: ExperimentConfig) -> list[str]:
-    return list(BASE_COLUMNS) + [f"return_mean/{task_name(e)}" for e in cfg.env_ids]
+    """BASE_COLUMNS, then per task: the training return, and the reading probe's true and counterfactual returns."""
+    per_task = ("return_mean", "eval_return", "cf_return")
+    return list(BASE_COLUMNS) + [f"{c}/{task_name(e)}" for c in per_task for e in cfg.env_ids]
 
 
 def episode_stats(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict[str, float]:
@@ -92,6 +93,12 @@ def check_config(cfg: ExperimentConfig, tokenizer: Tokenizer) -> None:
     if not 0 <= cfg.seed < 2**32:
         raise ValueError(f"seed must be an integer from 0 to 2**32 - 1 (numpy's seed range), got {cfg.seed}")
     use_env_processes(cfg.rollout.env_processes)  # these two name a bad choice
+    if cfg.ppo.grad_clip not in GRAD_CLIPS:
+        raise ValueError(f"unknown ppo.grad_clip {cfg.ppo.grad_clip!r}; choose {', '.join(GRAD_CLIPS)}")
+    for name, value in (("ppo.warmup_steps", cfg.ppo.warmup_steps), ("probe.every", cfg.probe.every),
+                        ("probe.episodes", cfg.probe.episodes)):
+        if value < 0:
+            raise ValueError(f"{name} must be 0 or more, got {value}")
     resolve_precision(cfg.precision, torch.device("cpu"), cfg.model.name)
     for env_id in cfg.env_ids:
         for mission in env_missions(env_id):
@@ -190,6 +197,8 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
                        "fps": cfg.steps_per_update / elapsed, "wall_s": wall_s,
                        "rollout_s": rollout_s, "update_s": elapsed - rollout_s,
                        **episode_stats(episodes, cfg.env_ids), **terms}
+                if cfg.probe.every and cfg.probe.episodes and n_updates % cfg.probe.every == 0:
+                    row.update(reading_probe(cfg, agent, tokenizer, cfg.probe.episodes, device))
                 log.append(row)
                 save_checkpoint(ckpt_path, {**run_state(update, collector), "update": n_updates, "step": row["step"],
                                             "complete": n_updates >= total_updates, "wall_s": wall_s})
@@ -202,16 +211,3 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
             envs.close()
     return run
 
-
-def sweep(preset: str, out: Path, seeds: Iterable[int] = SEEDS, models: Iterable[str] = MODELS,
-          progress: bool = True, **overrides) -> list[Path]:
-    """Every setting x model x seed of a preset, multitask before transfer; finished runs are skipped."""
-    runs = []
-    for setting in SWEEP_ORDER:
-        for model in models:
-            for seed in seeds:
-                cfg = preset_config(preset, setting, model, seed)
-                for name, value in overrides.items():
-                    setattr(cfg, name, value)
-                runs.append(train(cfg, out, progress=progress))
-    return runs

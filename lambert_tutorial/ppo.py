@@ -109,6 +109,22 @@ class PPOUpdate:
         terms["loss_mask"] = mask_loss(mlm_logits.float(), mb["labels"].gather(1, positions)[valid])  # candidates
         return terms["loss_mask"] + loss_ppo, terms  # eq. 4: L = L_ml + L_ppo
 
+    def step(self, loss: torch.Tensor, terms: dict[str, torch.Tensor]) -> None:
+        """One Adam step on the minibatch's loss: warmed-up lr, gradient clipped jointly or on L_ppo alone."""
+        step = max((float(s["step"]) for s in self.optimizer.state.values()), default=0.0)  # Adam's, restored on resume
+        warmup = self.cfg.warmup_steps
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.cfg.lr * (min(1.0, (step + 1) / warmup) if warmup > 0 else 1.0)
+        self.optimizer.zero_grad(set_to_none=True)
+        if self.cfg.grad_clip == "ppo" and "loss_mask" in terms:
+            terms["loss_ppo"].backward(retain_graph=True)
+            nn.utils.clip_grad_norm_(self.agent.parameters(), self.cfg.max_grad_norm)
+            terms["loss_mask"].backward()  # accumulates onto the clipped PPO gradient
+        else:
+            loss.backward()
+            nn.utils.clip_grad_norm_(self.agent.parameters(), self.cfg.max_grad_norm)
+        self.optimizer.step()
+
     def __call__(self, rollout: Rollout, device: torch.device) -> dict[str, float]:
         """Optimise L for K epochs over minibatches of B; the mean of each term (FloatingPointError if not finite)."""
         samples = {k: v.to(device) for k, v in self.samples(rollout).items()}
@@ -124,10 +140,7 @@ class PPOUpdate:
                 for k, v in values.items():  # before the step, so that a NaN never reaches the weights
                     if not math.isfinite(v):
                         raise FloatingPointError(f"{k} is {v}")
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                nn.utils.clip_grad_norm_(self.agent.parameters(), self.cfg.max_grad_norm)
-                self.optimizer.step()
+                self.step(loss, terms)
                 for k, v in values.items():
                     totals[k] = totals.get(k, 0.0) + v
                 n_steps += 1

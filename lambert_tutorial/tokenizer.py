@@ -149,6 +149,19 @@ class Tokenizer:
         language = input_ids[:, self.language_start:].tolist()
         return [" ".join(self.vocab[i] for i in row if i >= self.word_offset) for row in language]
 
+    def shared_embedding_ids(self) -> torch.Tensor:
+        """(vocab,) the id whose embedding each token uses when words share the vision tokens' embeddings.
+
+        A color word ('red') maps to its color token ('color:red'), an object word ('door') to its type token
+        ('type:door'); every other token maps to itself.
+        """
+        ids = torch.arange(self.vocab_size)
+        for word in self.vocab[self.word_offset:]:
+            for twin in (f"color:{word}", f"type:{word}"):
+                if twin in self.token_to_id:
+                    ids[self.token_to_id[word]] = self.token_to_id[twin]
+        return ids
+
     def describe(self, token_id: int) -> str:
         """Human-readable name of a token id."""
         return self.vocab[token_id]

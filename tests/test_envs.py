@@ -153,3 +153,26 @@ def test_subprocess_envs_give_the_same_steps_as_in_process_ones():
     assert finished > 4  # resets were compared too
     local.close()
     remote.close()
+
+
+@pytest.mark.parametrize("env_id", [GOTO_DOOR, FETCH, GOTO_OBJECT])
+def test_a_counterfactual_mission_names_another_thing_of_the_same_scene_and_changes_nothing_else(env_id):
+    true, false = make_vector_env([env_id], 8), make_vector_env([env_id], 8, counterfactual=True)
+    obs_t, obs_f = true.reset(seed=4), false.reset(seed=4)
+    rng = np.random.default_rng(0)
+    changed = 0
+    for _ in range(60):
+        np.testing.assert_array_equal(obs_t["image"], obs_f["image"])  # the same scenes, step after step
+        for i, (m_true, m_false) in enumerate(zip(obs_t["mission"], obs_f["mission"])):
+            assert verb_phrase(m_false) == verb_phrase(m_true)
+            color, kind = m_false.split()[-2:]
+            env = false.envs.envs[i].unwrapped
+            scene = env.grid.grid + [env.carrying]  # (an object picked up has left the grid)
+            assert any(o is not None and (o.color, o.type) == (color, kind) for o in scene)  # present in the scene
+            changed += m_false != m_true
+        actions = rng.integers(0, 7, 8)
+        step_t, step_f = true.step(actions), false.step(actions)
+        np.testing.assert_array_equal(step_t.rewards, step_f.rewards)  # the reward follows the true target
+        obs_t, obs_f = step_t.obs, step_f.obs
+    true.close(), false.close()
+    assert changed >= 0.85 * 60 * 8  # only scenes whose objects all look like the target keep their mission

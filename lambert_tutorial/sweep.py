@@ -1,0 +1,102 @@
+"""The paper's sweep: every setting x model x seed of a preset, as parallel jobs with the threads divided."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import NamedTuple
+
+import torch
+from tqdm.auto import tqdm
+
+from lambert_tutorial.config import MODELS, apply_override, preset_config
+from lambert_tutorial.evaluate import evaluate
+from lambert_tutorial.experiments import train
+from lambert_tutorial.runlock import RunError
+
+# Multitask first (transfer starts from it), the lamBERT models before the baseline; scratch last.
+SWEEP_ORDER = ("multitask", "transfer", "scratch")
+SEEDS = (0, 1, 2)  # the paper's three seeds per model
+
+
+class Job(NamedTuple):
+    setting: str
+    model: str
+    seed: int
+
+    def __str__(self) -> str:
+        return f"{self.setting}/{self.model}/seed{self.seed}"
+
+
+def sweep_jobs(models=MODELS, seeds=SEEDS, settings=SWEEP_ORDER) -> list[Job]:
+    """The runs of a sweep in the order they start."""
+    return [Job(s, m, seed) for s in SWEEP_ORDER if s in settings for m in models for seed in seeds]
+
+
+def default_jobs() -> int:
+    """One job per core, one thread each: on 2 cores that trains ~2x the env steps/s of one 2-thread job (README)."""
+    return max(1, os.cpu_count() or 1)
+
+
+def run_job(preset: str, out: Path, job: Job, overrides: tuple[str, ...], episodes: int, device: str,
+            threads: int | None = None, progress: bool = False) -> Path:
+    """Train one run of the sweep to the end (resuming), then evaluate it when `episodes` > 0."""
+    if threads is not None:
+        torch.set_num_threads(threads)
+    cfg = preset_config(preset, job.setting, job.model, job.seed)
+    cfg.device = device
+    for assignment in overrides:
+        apply_override(cfg, assignment)
+    run = train(cfg, out, progress=progress)
+    if episodes and not (run / "per_mission.json").exists():
+        evaluate(run, episodes, device)
+    return run
+
+
+def sweep(preset: str, out: Path, seeds=SEEDS, models=MODELS, settings=SWEEP_ORDER, jobs: int = 1,
+          episodes: int = 0, device: str = "auto", overrides: tuple[str, ...] = (), progress: bool = True) -> list[Path]:
+    """Train (and evaluate) every run; `jobs` > 1 runs that many at once in worker processes, each with
+    1/jobs of the threads. A transfer run starts once its multitask run has finished. Finished runs are skipped."""
+    out = Path(out)
+    order = sweep_jobs(models, seeds, settings)
+    if jobs == 1:  # in this process, one after another, each with its own progress bar
+        return [run_job(preset, out, job, overrides, episodes, device, progress=progress) for job in order]
+    threads = max(1, torch.get_num_threads() // jobs)
+    in_sweep = set(order)
+    finished: dict[Job, Path] = {}
+    failed: dict[Job, str] = {}
+    pending = list(order)
+    running: dict[Future, Job] = {}
+    bar = tqdm(total=len(order), unit="run", desc=f"sweep ({jobs} jobs x {threads} threads)", disable=not progress)
+    spawn = multiprocessing.get_context("spawn")  # a fresh interpreter per worker: no forked OpenMP state
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool:
+        while pending or running:
+            for job in list(pending):
+                source = Job("multitask", job.model, job.seed)
+                blocked = job.setting == "transfer" and source in in_sweep and source not in finished
+                if source in failed and job.setting == "transfer":
+                    pending.remove(job)
+                    failed[job] = f"its multitask run {source} failed"
+                elif len(running) < jobs and not blocked:
+                    pending.remove(job)
+                    running[pool.submit(run_job, preset, out, job, overrides, episodes, device, threads)] = job
+            if not running:
+                break
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                job = running.pop(future)
+                try:
+                    finished[job] = future.result()
+                    bar.write(f"{time.strftime('%H:%M:%S')} finished {job}")
+                except Exception as e:  # the others go on; the failure is reported at the end
+                    failed[job] = f"{type(e).__name__}: {e}"
+                    bar.write(f"{time.strftime('%H:%M:%S')} FAILED {job}: {e}")
+                bar.update()
+    bar.close()
+    if failed:
+        raise RunError("; ".join(f"{job} ({why})" for job, why in failed.items()))
+    return [finished[job] for job in order]
+
