@@ -84,9 +84,10 @@ def test_gradients_reach_every_parameter(tokenizer, tokens):
     assert (encoder.embeddings.token.weight.grad[used].abs().sum(1) > 0).all()
 
 
-def test_last_layer_on_read_out_rows_equals_the_full_encoder_there(tokenizer, tokens):
+@pytest.mark.parametrize("pre_ln", [False, True])
+def test_last_layer_on_read_out_rows_equals_the_full_encoder_there(tokenizer, tokens, pre_ln):
     torch.manual_seed(0)
-    encoder = BertEncoder(BertConfig(), tokenizer.vocab_size, tokenizer.seq_len)
+    encoder = BertEncoder(BertConfig(pre_ln=pre_ln), tokenizer.vocab_size, tokenizer.seq_len)
     read_out = torch.randint(0, tokenizer.seq_len, (len(tokens), 5))
     read_out[:, 0] = 0
     full, _ = encoder(tokens)
@@ -102,3 +103,26 @@ def test_last_layer_on_read_out_rows_equals_the_full_encoder_there(tokenizer, to
 def test_heads_must_divide_width():
     with pytest.raises(ValueError, match="d_model=64 is not divisible by n_heads=5"):
         MultiHeadSelfAttention(BertConfig(n_heads=5))
+
+
+def test_pre_ln_puts_layer_norm_before_each_sublayer_and_one_after_the_last_layer(tokenizer, tokens):
+    torch.manual_seed(0)
+    encoder = BertEncoder(BertConfig(pre_ln=True), tokenizer.vocab_size, tokenizer.seq_len)
+    layer, x = encoder.layers[0], torch.randn(len(tokens), tokenizer.seq_len, 64)
+    h = x + layer.attention(layer.norm1(x), tokens.pad_mask)[0]
+    torch.testing.assert_close(layer(x, tokens.pad_mask)[0], h + layer.ffn(layer.norm2(h)))
+    hidden, _ = encoder(tokens)
+    torch.testing.assert_close(hidden.mean(-1), torch.zeros(hidden.shape[:2]), atol=1e-5, rtol=0)  # final LN
+
+
+def test_shared_embeddings_give_a_word_and_its_vision_token_one_vector(tokenizer):
+    torch.manual_seed(0)
+    shared = BertEncoder(BertConfig(shared_embeddings=True), tokenizer.vocab_size, tokenizer.seq_len,
+                         tokenizer.shared_embedding_ids()).embeddings
+    ids = torch.tensor([[tokenizer.token_to_id[t] for t in ("red", "color:red", "door", "type:door", "key", "go")]])
+    vectors = shared.token(shared.embedding_ids[ids])[0]
+    torch.testing.assert_close(vectors[0], vectors[1])
+    torch.testing.assert_close(vectors[2], vectors[3])
+    assert not torch.allclose(vectors[4], vectors[5]) and not torch.allclose(vectors[0], vectors[2])
+    separate = BertEncoder(BertConfig(), tokenizer.vocab_size, tokenizer.seq_len).embeddings
+    assert not torch.allclose(*separate.token(ids[0, :2]))

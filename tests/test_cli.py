@@ -122,6 +122,16 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert (tmp_path / "again" / "reward_curves.png").exists()
 
 
+def test_set_changes_any_config_field_and_config_json_records_it(tmp_path):
+    args = ["train", "--setting", "scratch", "--model", "lambert", "--preset", "quick", "--out", str(tmp_path),
+            "--set", "ppo.lr=1e-3", "--set", "model.bert.pre_ln=true", "--set", "mask.rate=0.05"]
+    assert main(args) == 0
+    config = json.loads((tmp_path / "scratch" / "lambert" / "seed0" / "config.json").read_text())
+    assert config["ppo"]["lr"] == 1e-3 and config["model"]["bert"]["pre_ln"] is True and config["mask"]["rate"] == 0.05
+    rows = read_log(tmp_path / "scratch" / "lambert" / "seed0")
+    assert all(r["eval_return/GoToObject-6x6-N2"] != "" and r["cf_return/GoToObject-6x6-N2"] != "" for r in rows)
+
+
 def test_transfer_without_its_multitask_run_names_the_missing_path(tmp_path, capsys):
     code = main(["train", "--setting", "transfer", "--model", "lambert", "--preset", "quick", "--out", str(tmp_path)])
     assert code == 2

@@ -1,4 +1,5 @@
 import math
+from dataclasses import replace
 
 import pytest
 import torch
@@ -170,3 +171,40 @@ def test_bf16_autocast_gives_fp32_losses_close_to_the_fp32_ones(rollout, model):
     torch.testing.assert_close(loss, fp32_loss, atol=0.05, rtol=0.05)  # bf16 keeps ~3 significant digits
     loss.backward()
     assert all(p.grad is None or torch.isfinite(p.grad).all() for p in agent.parameters())
+
+
+def test_ppo_only_clip_clips_the_ppo_gradient_and_adds_the_mask_gradient_whole(rollout):
+    torch.manual_seed(1)
+    tokenizer = Tokenizer()
+    cfg = quick("multitask", "lambert")
+    cfg.ppo = replace(cfg.ppo, grad_clip="ppo", max_grad_norm=1e-3)  # tiny: the PPO gradient is surely clipped
+    agent = make_agent(cfg.model, tokenizer)
+    update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    samples = update.samples(rollout)
+    params = [p for p in agent.parameters()]
+    _, terms = update.minibatch_loss(samples)
+    g_ppo = torch.autograd.grad(terms["loss_ppo"], params, retain_graph=True, allow_unused=True)
+    g_mask = torch.autograd.grad(terms["loss_mask"], params, allow_unused=True)
+    zero = lambda g, p: torch.zeros_like(p) if g is None else g
+    norm = torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(zero(g, p)) for g, p in zip(g_ppo, params)]))
+    assert norm > 1e-3
+    loss, terms = update.minibatch_loss(samples)
+    update.optimizer.step = lambda: None  # keep the gradients for a look
+    update.step(loss, terms)
+    for p, gp, gm in zip(params, g_ppo, g_mask):
+        torch.testing.assert_close(p.grad, zero(gp, p) * (1e-3 / (norm + 1e-6)) + zero(gm, p))
+
+
+def test_warmup_raises_the_learning_rate_linearly_then_holds_it(rollout):
+    torch.manual_seed(1)
+    tokenizer = Tokenizer()
+    cfg = quick("multitask", "cnn-gru")
+    cfg.ppo = replace(cfg.ppo, warmup_steps=4)
+    update = PPOUpdate(make_agent(cfg.model, tokenizer), tokenizer, VARIANTS["cnn-gru"], cfg.ppo, cfg.mask,
+                       torch.Generator().manual_seed(0))
+    samples = update.samples(rollout)
+    rates = []
+    for _ in range(6):
+        update.step(*update.minibatch_loss(samples))
+        rates.append(update.optimizer.param_groups[0]["lr"])
+    assert rates == pytest.approx([cfg.ppo.lr * f for f in (0.25, 0.5, 0.75, 1, 1, 1)])

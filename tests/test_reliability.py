@@ -368,6 +368,12 @@ def test_every_other_bad_cli_value_gives_one_line_and_exit_2_with_nothing_writte
     (TRAIN + ["--env", "MiniGrid-Empty-5x5-v0"],
      "MiniGrid-Empty-5x5-v0 cannot be tokenized (unknown word 'goal' in mission 'get to the green goal square')"),
     (["reproduce", "--preset", "quick", "--seeds", "-2", "--out", "{out}"], "got -2"),
+    (TRAIN + ["--set", "ppo.lr=fast"], "--set ppo.lr=fast: not a valid float"),
+    (TRAIN + ["--set", "ppo.speed=1"], "--set ppo.speed: unknown field 'speed'; PPOConfig has clip_eps,"),
+    (TRAIN + ["--set", "optimizer.lr=1"], "--set optimizer.lr: 'optimizer' is not a config section"),
+    (TRAIN + ["--set", "ppo.lr"], "expected section.field=value"),
+    (TRAIN + ["--set", "ppo.grad_clip=both"], "unknown ppo.grad_clip 'both'; choose joint, ppo"),
+    (TRAIN + ["--set", "probe.every=-1"], "probe.every must be 0 or more, got -1"),
     pytest.param(TRAIN + ["--device", "cuda"], "device 'cuda' requested but torch sees no CUDA GPU",
                  marks=pytest.mark.skipif(torch.cuda.is_available(), reason="a GPU is present")),
 ])
