@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import importlib.util
+import multiprocessing
 import os
 import platform
 import statistics
 import tempfile
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -176,6 +178,26 @@ def bench_end_to_end(preset: str, updates: int, device: str) -> dict[str, dict]:
     return results
 
 
+def run_fps(preset: str, updates: int, device: str, threads: int, seed: int) -> float:
+    """Median env steps/s of a fresh lamBERT multitask run with `threads` torch threads (a process pool's job)."""
+    torch.set_num_threads(threads)
+    cfg = preset_config(preset, "multitask", "lambert", seed)
+    cfg.device = device
+    return timing(training_rows(cfg, updates))["env_steps_per_s"]["median"]
+
+
+def bench_jobs(preset: str, updates: int, device: str) -> dict:
+    """(f) the sweep's choice: one run with every thread against one run per thread at once (summed env steps/s)."""
+    threads = torch.get_num_threads()
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=threads, mp_context=spawn) as pool:
+        alone = pool.submit(run_fps, preset, updates, device, threads, 0).result()
+        together = [f.result() for f in [pool.submit(run_fps, preset, updates, device, 1, seed)
+                                         for seed in range(threads)]]
+    return {"one_job_all_threads": alone, "jobs_one_thread_each": together, "threads": threads,
+            "summed_ratio": sum(together) / alone}
+
+
 def bench_versus_torch_ac(updates: int, rounds: int, device: str) -> dict:
     """(d) our cnn-gru vs torch-ac, both rl-starter-files' settings on GoToDoor-5x5, alternating A/B."""
     from lambert_tutorial.torchac_baseline import TorchAcRun
@@ -213,9 +235,12 @@ def has_torch_ac() -> bool:
     return importlib.util.find_spec("torch_ac") is not None
 
 
+STAGES = ("matmul_gflops", "lambert", "vector_env_steps_per_s", "end_to_end", "versus_torch_ac", "jobs")
+
+
 def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: int = 2, repeats: int = 5,
-              rounds: int = 3, print_fn=print, progress: bool = True) -> dict:
-    """Every figure of the benchmark; writes `out` (bench.json) and prints a table."""
+              rounds: int = 3, print_fn=print, progress: bool = True, only: tuple[str, ...] = STAGES) -> dict:
+    """The figures of the benchmark's stages (`only`: a subset); writes `out` (bench.json) and prints a table."""
     dev = resolve_device(device)
     result = {**machine(), "device": str(dev), "preset": preset}
     cfg = preset_config(preset, "multitask", "lambert", 0)
@@ -227,7 +252,9 @@ def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: i
         "end_to_end": lambda: bench_end_to_end(preset, updates, device),
         "versus_torch_ac": lambda: bench_versus_torch_ac(updates, rounds, device) if has_torch_ac() else
         "skipped: torch-ac is not installed (pip install -e '.[bench]')",
+        "jobs": lambda: bench_jobs(preset, updates, device),
     }
+    stages = {name: stage for name, stage in stages.items() if name in only}
     with tqdm(stages.items(), desc="bench", unit="stage", disable=not progress) as bar:
         for name, stage in bar:
             bar.set_postfix_str(name)
@@ -243,8 +270,37 @@ def table(result: dict) -> list[str]:
     row = lambda name, s: f"{name:<48} {s['median']:>9,.0f}   [{s['min']:,.0f} – {s['max']:,.0f}]"
     lines = [f"{result['processor']} x{result['cpu_count']}, torch {result['torch']}, {result['threads']} threads, "
              f"device {result['device']}, preset {result['preset']}", f"{'measure':<48} {'median':>9}   [min – max]"]
-    lines.append(row("fp32 matrix product 1024 x 1024, GFLOP/s", result["matmul_gflops"]))
-    kernels = result["lambert"]
+    if "matmul_gflops" in result:
+        lines.append(row("fp32 matrix product 1024 x 1024, GFLOP/s", result["matmul_gflops"]))
+    if "lambert" in result:
+        lines += kernel_lines(result["lambert"], row)
+    if "vector_env_steps_per_s" in result:
+        envs = result["vector_env_steps_per_s"]
+        lines.append(row("multitask envs, random actions, in process", envs["in_process"]))
+        lines.append(row("  the same, one subprocess per env", envs["subprocesses"]))
+    split = lambda t: f"   rollout {t['rollout_s']:.1f} s + update {t['update_s']:.1f} s"
+    for model, t in result.get("end_to_end", {}).items():
+        lines.append(row(f"training env steps/s, multitask, {model}", t["env_steps_per_s"]) + split(t))
+    versus = result.get("versus_torch_ac")
+    if isinstance(versus, str):
+        lines.append(f"versus torch-ac: {versus}")
+    elif versus is not None:
+        ours = versus["ours_cnn_gru"]
+        lines.append(row("GoToDoor-5x5, ours cnn-gru env steps/s", ours["env_steps_per_s"]) + split(ours))
+        lines.append(row("GoToDoor-5x5, torch-ac env steps/s", versus["torch_ac_fps"]))
+        lines.append(f"{'ratio ours / torch-ac (medians)':<48} {versus['ratio_of_medians']:>9.2f}")
+    if "jobs" in result:
+        jobs = result["jobs"]
+        lines.append(f"{'lamBERT training, 1 job x ' + str(jobs['threads']) + ' threads, env steps/s':<48} "
+                     f"{jobs['one_job_all_threads']:>9,.0f}")
+        lines.append(f"{'  ' + str(jobs['threads']) + ' jobs x 1 thread at once, summed':<48} "
+                     f"{sum(jobs['jobs_one_thread_each']):>9,.0f}   ratio {jobs['summed_ratio']:.2f}")
+    return lines
+
+
+def kernel_lines(kernels: dict, row: Callable[[str, dict], str]) -> list[str]:
+    """The table's lines of stage (a)-(b): the update and inference kernels."""
+    lines = []
     lines.append(row("lamBERT update, samples/s (fwd+bwd+Adam)", kernels["update_samples_per_s"]))
     lines.append(row("  the same with bf16 autocast", kernels["update_bf16_samples_per_s"]))
     lines.append(row("  plain nn.TransformerEncoder, same size", kernels["plain_transformer_samples_per_s"]))
@@ -254,18 +310,4 @@ def table(result: dict) -> list[str]:
     short = lambda op: op.removeprefix("aten::").replace("_scaled_dot_product_flash_attention_for_cpu", "attention")
     shares = ", ".join(f"{short(op['op'])} {op['share']:.0%}" for op in kernels["update_profile"][:5])
     lines.append(f"  update time by operator: {shares}")
-    envs = result["vector_env_steps_per_s"]
-    lines.append(row("multitask envs, random actions, in process", envs["in_process"]))
-    lines.append(row("  the same, one subprocess per env", envs["subprocesses"]))
-    split = lambda t: f"   rollout {t['rollout_s']:.1f} s + update {t['update_s']:.1f} s"
-    for model, t in result["end_to_end"].items():
-        lines.append(row(f"training env steps/s, multitask, {model}", t["env_steps_per_s"]) + split(t))
-    versus = result["versus_torch_ac"]
-    if isinstance(versus, str):
-        lines.append(f"versus torch-ac: {versus}")
-    else:
-        ours = versus["ours_cnn_gru"]
-        lines.append(row("GoToDoor-5x5, ours cnn-gru env steps/s", ours["env_steps_per_s"]) + split(ours))
-        lines.append(row("GoToDoor-5x5, torch-ac env steps/s", versus["torch_ac_fps"]))
-        lines.append(f"{'ratio ours / torch-ac (medians)':<48} {versus['ratio_of_medians']:>9.2f}")
     return lines

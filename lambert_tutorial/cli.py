@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 
 from lambert_tutorial.agents import VARIANTS, count_parameters, make_agent
+from lambert_tutorial.bench import STAGES
 from lambert_tutorial.config import MODELS, PRESETS, SETTINGS, ModelConfig, apply_override, preset_config
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT, make_env, make_vector_env
 from lambert_tutorial.runtime import ENV_PROCESS_CHOICES, PRECISIONS, seed_everything
@@ -129,7 +130,7 @@ def cmd_summarize(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from lambert_tutorial.bench import run_bench
 
-    run_bench(args.out, args.device, args.preset, args.updates, args.repeats, args.rounds)
+    run_bench(args.out, args.device, args.preset, args.updates, args.repeats, args.rounds, only=tuple(args.only))
     print(f"wrote {args.out}")
     return 0
 
@@ -223,6 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--updates", type=positive_int, default=2, help="updates timed per training measurement")
     p.add_argument("--repeats", type=positive_int, default=5, help="repeats of the update/inference timings")
     p.add_argument("--rounds", type=positive_int, default=3, help="A/B rounds against torch-ac")
+    p.add_argument("--only", nargs="+", choices=STAGES, default=list(STAGES), metavar="STAGE",
+                   help=f"run only these stages ({', '.join(STAGES)}; default: all); 'jobs' times 1 training run "
+                        "with every thread against one run per thread at once")
     add_common(p)
     p.set_defaults(func=cmd_bench)
 

@@ -28,4 +28,15 @@ def test_bench_runs_on_the_quick_preset_and_writes_json(tmp_path, monkeypatch):
     assert {"in_process", "subprocesses"} == set(saved["vector_env_steps_per_s"])
     if calls:  # torch-ac installed: the A/B comparison is in the table
         assert any("ratio ours / torch-ac" in line for line in lines)
+    jobs = saved["jobs"]  # one training run with every thread against one per thread at once
+    assert len(jobs["jobs_one_thread_each"]) == jobs["threads"] == saved["threads"]
+    assert jobs["summed_ratio"] == sum(jobs["jobs_one_thread_each"]) / jobs["one_job_all_threads"] > 0
     assert lines == table(result) and len(lines) >= 7
+
+
+def test_bench_only_runs_the_stages_asked_for(tmp_path):
+    lines = []
+    result = run_bench(tmp_path / "bench.json", device="cpu", preset="quick", repeats=1, print_fn=lines.append,
+                       progress=False, only=("matmul_gflops",))
+    assert "matmul_gflops" in result and "lambert" not in result and "end_to_end" not in result
+    assert len(lines) == 3
