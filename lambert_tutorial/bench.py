@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import importlib.util
 import multiprocessing
-import os
-import platform
 import statistics
 import tempfile
 import time
@@ -26,7 +24,7 @@ from lambert_tutorial.experiments import train
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlog import write_json
-from lambert_tutorial.runtime import resolve_device, seed_everything
+from lambert_tutorial.runtime import machine, resolve_device, seed_everything
 from lambert_tutorial.tokenizer import TokenBatch, Tokenizer
 
 
@@ -212,23 +210,6 @@ def bench_versus_torch_ac(updates: int, rounds: int, device: str) -> dict:
     mine = timing(ours)
     return {"ours_cnn_gru": mine, "torch_ac_fps": summary(theirs),
             "ratio_of_medians": mine["env_steps_per_s"]["median"] / statistics.median(theirs)}
-
-
-def cpu_name() -> str:
-    """The CPU's model name (Linux), else what platform knows."""
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        for line in cpuinfo.read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    return platform.processor() or platform.machine()
-
-
-def machine() -> dict:
-    gpu = torch.cuda.get_device_name() if torch.cuda.is_available() else None
-    return {"machine": platform.machine(), "processor": cpu_name(), "gpu": gpu,
-            "cpu_count": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__,
-            "threads": torch.get_num_threads()}
 
 
 def has_torch_ac() -> bool:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 from pathlib import Path
 
@@ -73,7 +74,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg.rollout.env_processes, cfg.precision = args.env_processes, args.precision
     for assignment in args.set:
         apply_override(cfg, assignment)
-    train(cfg, args.out)
+    train(cfg, args.out, command=args.command_line)
     return 0
 
 
@@ -83,7 +84,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     episodes = args.episodes or (QUICK_EVAL_EPISODES if args.preset == "quick" else EVAL_EPISODES)
     sweep(args.preset, args.out, seeds=args.seeds, jobs=args.jobs or default_jobs(), episodes=episodes,
-          device=args.device, overrides=tuple(args.set))
+          device=args.device, overrides=tuple(args.set), command=args.command_line)
     for path in make_figures(args.out, args.out / "figures"):
         print(f"wrote {path}")
     return 0
@@ -124,6 +125,13 @@ def cmd_summarize(args: argparse.Namespace) -> int:
         print(f"  step {steps[i]:>10,.0f}: {smooth[i]:.3f}")
     first = first_step_reaching(args.run, args.level, args.window)
     print(f"  first reaches {args.level}: " + (f"step {first:,.0f}" if first is not None else "not yet"))
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from lambert_tutorial.results import compare_table
+
+    print("\n".join(compare_table(args.runs, args.baseline, args.last)))
     return 0
 
 
@@ -218,6 +226,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--window", type=positive_int, default=5, help="updates averaged (default 5)")
     p.set_defaults(func=cmd_summarize)
 
+    p = commands.add_parser("compare", help="a markdown table of the runs under a directory: what each changes, "
+                                            "its return under true and counterfactual missions")
+    p.add_argument("--runs", type=existing_dir, required=True, help="a directory holding run directories")
+    p.add_argument("--baseline", type=existing_dir, help="the run the others are compared to (default: the first)")
+    p.add_argument("--last", type=positive_int, default=3, help="updates averaged for the return (default 3)")
+    p.set_defaults(func=cmd_compare)
+
     p = commands.add_parser("bench", help="throughput: update, inference, training; side by side with torch-ac")
     p.add_argument("--out", type=Path, default=Path("bench.json"), help="where to write the figures (JSON)")
     p.add_argument("--preset", default="small", choices=list(PRESETS), help="sizes for (a)-(c) (default: small)")
@@ -238,7 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
+    args.command_line = " ".join(["lambert-tutorial", *map(shlex.quote, argv)])  # recorded in history.json
     try:
         return args.func(args)
     except (ValueError, OSError, RuntimeError) as e:  # a request that cannot be met: one line, like a bad value

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import sys
 import time
@@ -14,7 +15,7 @@ import torch
 from tqdm.auto import tqdm
 
 from lambert_tutorial.agents import VARIANTS, make_agent
-from lambert_tutorial.config import GRAD_CLIPS, ExperimentConfig, to_dict
+from lambert_tutorial.config import GRAD_CLIPS, ExperimentConfig, from_dict, to_dict
 from lambert_tutorial.envs import Episode, make_env, make_vector_env, task_name
 from lambert_tutorial.evaluate import reading_probe
 from lambert_tutorial.ppo import PPOUpdate
@@ -22,9 +23,9 @@ from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlock import RunError, RunLock
 from lambert_tutorial.runlog import (
     RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
-    write_config,
+    write_config, write_json,
 )
-from lambert_tutorial.runtime import resolve_device, resolve_precision, seed_everything, use_env_processes
+from lambert_tutorial.runtime import machine, resolve_device, resolve_precision, seed_everything, use_env_processes
 from lambert_tutorial.tokenizer import Tokenizer
 
 BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "rollout_s", "update_s", "loss_ppo",
@@ -68,13 +69,15 @@ def transfer_source(cfg: ExperimentConfig, out: Path) -> Path:
     return source
 
 
+HISTORY_NAME = "history.json"
 # a resumed run may be lengthened, moved to another device or precision, or step its envs in or out of subprocesses
 RESUMABLE_CHANGES = ("total_steps", "device", "precision", "rollout.env_processes")
 
 
 def check_resumable(run: Path, cfg: ExperimentConfig) -> None:
     """A run directory holding another config is refused, naming the differing fields."""
-    differences = [d for d in config_differences(read_config(run), to_dict(cfg)) if d not in RESUMABLE_CHANGES]
+    saved = to_dict(from_dict(read_config(run)))  # a field newer than the run's config.json takes its default
+    differences = [d for d in config_differences(saved, to_dict(cfg)) if d not in RESUMABLE_CHANGES]
     if differences:
         raise RunError(f"{run} holds a run with a different config ({', '.join(differences)}); "
                        "use another --out or delete that directory")
@@ -118,6 +121,23 @@ def prepare(cfg: ExperimentConfig, out: Path, run: Path) -> tuple[bool, Path | N
     return resuming, source
 
 
+class History:
+    """RUN/history.json: one entry per stretch of training (a run may resume on another machine), kept current."""
+
+    def __init__(self, run: Path, step: int, device: str, command: str):
+        self.path = run / HISTORY_NAME
+        self.stretches = json.loads(self.path.read_text())["stretches"] if self.path.exists() else []
+        self.entry = {**machine(), "device": device, "command": command,
+                      "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "from_step": step, "to_step": step,
+                      "wall_s": 0.0}
+
+    def update(self, step: int, seconds: float) -> None:
+        if not self.stretches or self.stretches[-1] is not self.entry:
+            self.stretches.append(self.entry)
+        self.entry["to_step"], self.entry["wall_s"] = step, self.entry["wall_s"] + seconds
+        write_json(self.path, {"stretches": self.stretches})
+
+
 def run_state(update: PPOUpdate, collector: RolloutCollector) -> dict:
     """What a resumed run needs to continue bit for bit: weights, Adam, every RNG, the envs mid-episode."""
     return {"agent": update.agent.state_dict(), "optimizer": update.optimizer.state_dict(),
@@ -139,8 +159,11 @@ def restore_run_state(state: dict, update: PPOUpdate, collector: RolloutCollecto
 
 
 def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
-          on_update: Callable[[dict], None] | None = None) -> Path:
-    """Train one run to `cfg.total_steps`, resuming from its checkpoint; returns the run directory."""
+          on_update: Callable[[dict], None] | None = None, command: str | None = None) -> Path:
+    """Train one run to `cfg.total_steps`, resuming from its checkpoint; returns the run directory.
+
+    `command`: what started it, for history.json (default: this function with the run's setting, model, seed).
+    """
     run = run_dir(out, cfg.setting, cfg.model.name, cfg.seed)
     ckpt_path = run / "checkpoint.pt"
     tokenizer = Tokenizer()
@@ -175,6 +198,9 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
             n_updates, wall_s = 0, 0.0
         log.truncate(n_updates)  # rows logged after the last checkpoint (or before the first) are redone
         write_config(run, to_dict(cfg))  # a resumed run records its new total_steps or device
+        command = command or (f"lambert_tutorial.experiments.train({cfg.setting}, {cfg.model.name}, seed {cfg.seed}, "
+                              f"preset {cfg.preset}, out {out})")
+        history = History(run, n_updates * cfg.steps_per_update, str(device), command)
 
         # --- train ---
         bar = tqdm(total=total_updates * cfg.steps_per_update, initial=n_updates * cfg.steps_per_update,
@@ -202,6 +228,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
                 log.append(row)
                 save_checkpoint(ckpt_path, {**run_state(update, collector), "update": n_updates, "step": row["step"],
                                             "complete": n_updates >= total_updates, "wall_s": wall_s})
+                history.update(row["step"], elapsed)
                 bar.update(cfg.steps_per_update)
                 bar.set_postfix(fps=f"{row['fps']:.0f}", ret=f"{row.get('return_mean', float('nan')):.2f}")
                 if on_update is not None:

@@ -9,9 +9,11 @@ from pathlib import Path
 import numpy as np
 
 from lambert_tutorial.attention_plots import attention_figure
+from lambert_tutorial.config import from_dict, to_dict
 from lambert_tutorial.envs import FETCH, GOTO_DOOR
 from lambert_tutorial.explorer import load_agent, record_episode
 from lambert_tutorial.plots import reward_curves, reward_per_mission, save_figure
+from lambert_tutorial.runlog import flatten_config, config_differences, read_config
 
 RunCurves = dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]]
 
@@ -94,3 +96,54 @@ def first_step_reaching(run: Path, level: float, window: int = 5) -> float | Non
     steps, smooth = smoothed_curve(run, window)
     reached = np.flatnonzero(smooth >= level)
     return float(steps[reached[0]]) if len(reached) else None
+
+
+# Fields that say where or how long a run trained, not what it learned with.
+NOT_A_SETTING = {"total_steps", "device", "precision", "rollout.env_processes", "seed"}
+
+
+def run_dirs(root: Path) -> list[Path]:
+    """Every run directory (config.json and log.csv) under `root`, sorted."""
+    return sorted(p.parent for p in Path(root).rglob("log.csv") if (p.parent / "config.json").exists())
+
+
+def run_row(run: Path, baseline: dict, last: int = 3) -> dict[str, str]:
+    """One line of `compare`: what the run changes, how far it got, its returns true and counterfactual."""
+    config = to_dict(from_dict(read_config(run)))
+    changes = [f"{k}={flatten_config(config)[k]}" for k in config_differences(baseline, config) if k not in NOT_A_SETTING]
+    with open(run / "log.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    mean_of = lambda column, rows: np.mean([float(r[column]) for r in rows if r.get(column) not in ("", None)])
+    tasks = [c.split("/", 1)[1] for c in rows[0] if c.startswith("return_mean/")] if rows else []
+    probes = [r for r in rows if any(r.get(f"eval_return/{t}") for t in tasks)][-2:]
+    label = lambda task: f"{task.split('-')[0]} " if len(tasks) > 1 else ""
+    probe = ", ".join(f"{label(t)}{mean_of(f'eval_return/{t}', probes):.2f}/{mean_of(f'cf_return/{t}', probes):.2f}"
+                      for t in tasks) if probes else "-"
+    evaluated = "-"
+    if (run / "per_mission.json").exists():
+        per_task = json.loads((run / "per_mission.json").read_text())["per_task"]
+        evaluated = ", ".join(f"{label(t)}{v['mean']:.2f}/{v['counterfactual']:.2f} ({v['gap']:+.2f})"
+                              for t, v in per_task.items())
+    history = json.loads((run / "history.json").read_text())["stretches"] if (run / "history.json").exists() else []
+    return {"run": str(run), "changes": ", ".join(changes) or "(baseline)",
+            "steps": f"{int(rows[-1]['step']):,}" if rows else "0",
+            "return": f"{mean_of('return_mean', rows[-last:]):.2f}" if rows else "-",
+            "probe": probe, "evaluate": evaluated,
+            "wall_h": f"{float(rows[-1]['wall_s']) / 3600:.2f}" if rows else "-",
+            "cpu": ", ".join(sorted({f"{h['processor']} ({h['threads']} thr)" for h in history})) or "not recorded"}
+
+
+def compare_table(root: Path, baseline: Path | None = None, last: int = 3) -> list[str]:
+    """A markdown table of every run under `root`, each against `baseline` (default: the first run)."""
+    runs = run_dirs(root)
+    if not runs:
+        raise FileNotFoundError(f"no run directories (config.json + log.csv) under {root}")
+    reference = to_dict(from_dict(read_config(baseline or runs[0])))
+    header = {"run": "run", "changes": "changes", "steps": "env steps", "return": f"return (last {last} updates)",
+              "probe": "probe: true/counterfactual", "evaluate": "evaluate: true/counterfactual (gap)",
+              "wall_h": "wall h", "cpu": "CPU (torch threads)"}
+    lines = ["| " + " | ".join(header.values()) + " |", "|" + "---|" * len(header)]
+    for run in runs:
+        row = run_row(run, reference, last)
+        lines.append("| " + " | ".join(row[k] for k in header) + " |")
+    return lines

@@ -246,13 +246,13 @@ def _as_json(value: Any) -> Any:
     return [_as_json(v) for v in value] if isinstance(value, (tuple, list)) else value
 
 
-def _flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+def flatten_config(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """Nested dicts to {'a.b': leaf}; an empty dict is itself a leaf."""
     flat: dict[str, Any] = {}
     for key, value in config.items():
         name = f"{prefix}{key}"
         if isinstance(value, Mapping) and value:
-            flat.update(_flatten(value, name + "."))
+            flat.update(flatten_config(value, name + "."))
         else:
             flat[name] = _as_json(value)
     return flat
@@ -260,6 +260,6 @@ def _flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def config_differences(saved: dict, wanted: dict) -> list[str]:
     """Sorted dotted names of fields that differ or exist on one side only."""
-    a, b = _flatten(saved), _flatten(wanted)
+    a, b = flatten_config(saved), flatten_config(wanted)
     missing = object()
     return sorted(k for k in a.keys() | b.keys() if a.get(k, missing) != b.get(k, missing))

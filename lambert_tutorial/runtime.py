@@ -1,9 +1,11 @@
-"""The seeding helper, the device and precision helpers, and the choice of env processes."""
+"""The seeding helper, the device and precision helpers, the choice of env processes, the machine's description."""
 
 from __future__ import annotations
 
 import os
+import platform
 import random
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -62,3 +64,21 @@ def use_env_processes(choice: str = "auto") -> bool:
     if choice == "auto":
         return (os.cpu_count() or 1) >= MIN_CORES_FOR_ENV_PROCESSES
     return choice == "on"
+
+
+def cpu_name() -> str:
+    """The CPU's model name (Linux), else what platform knows."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or platform.machine()
+
+
+def machine() -> dict:
+    """What a figure was measured on: CPU model and cores, GPU, python, torch, torch threads."""
+    gpu = torch.cuda.get_device_name() if torch.cuda.is_available() else None
+    return {"machine": platform.machine(), "processor": cpu_name(), "gpu": gpu,
+            "cpu_count": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__,
+            "threads": torch.get_num_threads()}

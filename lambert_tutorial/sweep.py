@@ -12,10 +12,11 @@ from typing import NamedTuple
 import torch
 from tqdm.auto import tqdm
 
-from lambert_tutorial.config import MODELS, apply_override, preset_config
+from lambert_tutorial.config import MODELS, ExperimentConfig, apply_override, preset_config
 from lambert_tutorial.evaluate import evaluate
-from lambert_tutorial.experiments import train
+from lambert_tutorial.experiments import check_config, train
 from lambert_tutorial.runlock import RunError
+from lambert_tutorial.tokenizer import Tokenizer
 
 # Multitask first (transfer starts from it), the lamBERT models before the baseline; scratch last.
 SWEEP_ORDER = ("multitask", "transfer", "scratch")
@@ -41,29 +42,39 @@ def default_jobs() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def run_job(preset: str, out: Path, job: Job, overrides: tuple[str, ...], episodes: int, device: str,
-            threads: int | None = None, progress: bool = False) -> Path:
-    """Train one run of the sweep to the end (resuming), then evaluate it when `episodes` > 0."""
-    if threads is not None:
-        torch.set_num_threads(threads)
+def job_config(preset: str, job: Job, overrides: tuple[str, ...], device: str) -> ExperimentConfig:
+    """The config of one run of the sweep: the preset's, with the sweep's overrides."""
     cfg = preset_config(preset, job.setting, job.model, job.seed)
     cfg.device = device
     for assignment in overrides:
         apply_override(cfg, assignment)
-    run = train(cfg, out, progress=progress)
+    return cfg
+
+
+def run_job(preset: str, out: Path, job: Job, overrides: tuple[str, ...], episodes: int, device: str,
+            command: str | None, threads: int | None = None, progress: bool = False) -> Path:
+    """Train one run of the sweep to the end (resuming), then evaluate it when `episodes` > 0."""
+    if threads is not None:
+        torch.set_num_threads(threads)
+    cfg = job_config(preset, job, overrides, device)
+    run = train(cfg, out, progress=progress, command=command and f"{command}  (its run {job})")
     if episodes and not (run / "per_mission.json").exists():
         evaluate(run, episodes, device)
     return run
 
 
 def sweep(preset: str, out: Path, seeds=SEEDS, models=MODELS, settings=SWEEP_ORDER, jobs: int = 1,
-          episodes: int = 0, device: str = "auto", overrides: tuple[str, ...] = (), progress: bool = True) -> list[Path]:
+          episodes: int = 0, device: str = "auto", overrides: tuple[str, ...] = (), progress: bool = True,
+          command: str | None = None) -> list[Path]:
     """Train (and evaluate) every run; `jobs` > 1 runs that many at once in worker processes, each with
     1/jobs of the threads. A transfer run starts once its multitask run has finished. Finished runs are skipped."""
     out = Path(out)
     order = sweep_jobs(models, seeds, settings)
+    tokenizer = Tokenizer()
+    for job in order:  # a bad value is refused before any run starts
+        check_config(job_config(preset, job, overrides, device), tokenizer)
     if jobs == 1:  # in this process, one after another, each with its own progress bar
-        return [run_job(preset, out, job, overrides, episodes, device, progress=progress) for job in order]
+        return [run_job(preset, out, job, overrides, episodes, device, command, progress=progress) for job in order]
     threads = max(1, torch.get_num_threads() // jobs)
     in_sweep = set(order)
     finished: dict[Job, Path] = {}
@@ -82,7 +93,7 @@ def sweep(preset: str, out: Path, seeds=SEEDS, models=MODELS, settings=SWEEP_ORD
                     failed[job] = f"its multitask run {source} failed"
                 elif len(running) < jobs and not blocked:
                     pending.remove(job)
-                    running[pool.submit(run_job, preset, out, job, overrides, episodes, device, threads)] = job
+                    running[pool.submit(run_job, preset, out, job, overrides, episodes, device, command, threads)] = job
             if not running:
                 break
             done, _ = wait(running, return_when=FIRST_COMPLETED)

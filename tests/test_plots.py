@@ -10,7 +10,6 @@ from lambert_tutorial.plots import (
     MODEL_COLORS,
     MODEL_LABELS,
     MODELS,
-    SETTINGS,
     VERB_PHRASES,
     mean_band,
     reward_curves,

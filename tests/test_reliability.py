@@ -24,7 +24,7 @@ from lambert_tutorial.tokenizer import Tokenizer
 UPDATES = 5  # of the quick preset's 4 envs x 16 steps
 QUICK_TRAIN = ["train", "--setting", "scratch", "--model", "lambert", "--preset", "quick",
                "--steps", str(UPDATES * 64)]
-RUN_FILES = {"config.json", "log.csv", "checkpoint.pt"}
+RUN_FILES = {"config.json", "log.csv", "checkpoint.pt", "history.json"}
 # A process that kills itself (SIGKILL: no cleanup runs) at one point of the training loop, then runs the CLI.
 DRIVER = textwrap.dedent("""
     import io, os, signal, sys

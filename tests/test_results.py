@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 
 from lambert_tutorial.cli import main
@@ -29,3 +31,28 @@ def test_summarize_prints_the_first_step_at_the_level(tmp_path, capsys):
     assert main(["summarize", "--run", str(run), "--level", "0.5", "--window", "1"]) == 0
     out = capsys.readouterr().out
     assert "first reaches 0.5: step 200" in out and "step        400: 0.900" in out
+
+
+def test_compare_tabulates_each_runs_changes_and_its_true_and_counterfactual_returns(tmp_path, capsys):
+    base = ["train", "--setting", "scratch", "--model", "lambert", "--preset", "quick"]
+    assert main(base + ["--out", str(tmp_path / "a")]) == 0
+    assert main(base + ["--out", str(tmp_path / "b"), "--set", "ppo.lr=1e-3", "--set", "model.bert.pre_ln=true"]) == 0
+    assert main(["evaluate", "--run", str(tmp_path / "b" / "scratch" / "lambert" / "seed0"), "--episodes", "4"]) == 0
+    capsys.readouterr()
+    assert main(["compare", "--runs", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("| run | changes | env steps |") and len(lines) == 4
+    first, second = lines[2].split(" | "), lines[3].split(" | ")
+    assert first[1] == "(baseline)" and second[1] == "model.bert.pre_ln=True, ppo.lr=0.001"
+    assert first[2] == second[2] == "128"
+    assert "/" in first[4] and first[5] == "-" and "(" in second[5]  # probe in both, evaluate in the second only
+    assert "AMD" in second[7] or "Intel" in second[7] or "thr" in second[7]  # from history.json
+
+
+def test_history_records_each_stretch_of_training_with_its_machine_and_command(tmp_path):
+    args = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
+    assert main(args) == 0 and main(args + ["--steps", "256"]) == 0
+    stretches = json.loads((tmp_path / "scratch" / "cnn-gru" / "seed0" / "history.json").read_text())["stretches"]
+    assert [(s["from_step"], s["to_step"]) for s in stretches] == [(0, 128), (128, 256)]
+    assert all(s["processor"] and s["torch"] and s["device"] == "cpu" and s["wall_s"] > 0 for s in stretches)
+    assert stretches[1]["command"].endswith("--steps 256")
