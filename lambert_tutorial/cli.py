@@ -84,7 +84,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     episodes = args.episodes or (QUICK_EVAL_EPISODES if args.preset == "quick" else EVAL_EPISODES)
     sweep(args.preset, args.out, seeds=args.seeds, jobs=args.jobs or default_jobs(), episodes=episodes,
-          device=args.device, overrides=tuple(args.set), command=args.command_line)
+          device=args.device, overrides=tuple(args.set), command=args.command_line,
+          weights_only=args.final_weights_only)
     for path in make_figures(args.out, args.out / "figures"):
         print(f"wrote {path}")
     return 0
@@ -205,6 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="runs trained at once, the threads divided between them (default: one per core)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="set a config field of every run, as for train")
+    p.add_argument("--final-weights-only", action="store_true",
+                   help="replace each finished run's checkpoint.pt by weights.pt, its final weights (as results/ "
+                        "ships runs; such a run can no longer be lengthened)")
     add_common(p)
     p.set_defaults(func=cmd_reproduce)
 

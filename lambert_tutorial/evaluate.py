@@ -13,7 +13,7 @@ from lambert_tutorial.agents import make_agent
 from lambert_tutorial.config import ExperimentConfig, from_dict
 from lambert_tutorial.envs import Episode, make_vector_env, task_name, verb_phrase
 from lambert_tutorial.rollout import RolloutCollector
-from lambert_tutorial.runlog import load_checkpoint, read_config, write_json
+from lambert_tutorial.runlog import load_final, read_config, write_json
 from lambert_tutorial.runtime import resolve_device, seed_everything
 from lambert_tutorial.tokenizer import Tokenizer
 
@@ -21,11 +21,12 @@ EVAL_SEED_OFFSET = 10_000  # evaluation episodes are seeded apart from the train
 
 
 def load_run(run: Path, device: torch.device) -> tuple[ExperimentConfig, torch.nn.Module, Tokenizer]:
-    """A run's config and its agent with the checkpoint's weights."""
+    """A run's config and its agent with its latest weights (checkpoint.pt, or weights.pt once shipped)."""
+    weights = load_final(run)["agent"]
     cfg = from_dict(read_config(run))
     tokenizer = Tokenizer()
     agent = make_agent(cfg.model, tokenizer).to(device)
-    agent.load_state_dict(load_checkpoint(run / "checkpoint.pt")["agent"])
+    agent.load_state_dict(weights)
     return cfg, agent.eval(), tokenizer
 
 

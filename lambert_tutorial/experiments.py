@@ -22,7 +22,7 @@ from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlock import RunError, RunLock
 from lambert_tutorial.runlog import (
-    RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
+    CHECKPOINT_NAME, WEIGHTS_NAME, RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
     write_config, write_json,
 )
 from lambert_tutorial.runtime import machine, resolve_device, resolve_precision, seed_everything, use_env_processes
@@ -59,7 +59,10 @@ def episode_stats(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict[str
 
 def transfer_source(cfg: ExperimentConfig, out: Path) -> Path:
     """The final multitask checkpoint of the same model and seed; RunError naming the path if it is missing."""
-    source = run_dir(out, "multitask", cfg.model.name, cfg.seed) / "checkpoint.pt"
+    source_run = run_dir(out, "multitask", cfg.model.name, cfg.seed)
+    source = source_run / CHECKPOINT_NAME
+    if not source.exists() and (source_run / WEIGHTS_NAME).exists():
+        source = source_run / WEIGHTS_NAME  # a shipped run: its final weights
     if not source.exists():
         raise RunError(f"transfer needs the multitask run's checkpoint {source}, which does not exist; train "
                        f"--setting multitask --model {cfg.model.name} --seed {cfg.seed} first")
@@ -114,8 +117,8 @@ def check_config(cfg: ExperimentConfig, tokenizer: Tokenizer) -> None:
 
 def prepare(cfg: ExperimentConfig, out: Path, run: Path) -> tuple[bool, Path | None]:
     """Whether the run resumes, and a new transfer run's source; RunError for a run that cannot start."""
-    resuming = (run / "checkpoint.pt").exists()
-    if resuming:
+    resuming = (run / CHECKPOINT_NAME).exists()
+    if resuming or (run / WEIGHTS_NAME).exists():
         check_resumable(run, cfg)
     source = transfer_source(cfg, out) if cfg.setting == "transfer" and not resuming else None
     return resuming, source
@@ -165,7 +168,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
     `command`: what started it, for history.json (default: this function with the run's setting, model, seed).
     """
     run = run_dir(out, cfg.setting, cfg.model.name, cfg.seed)
-    ckpt_path = run / "checkpoint.pt"
+    ckpt_path = run / CHECKPOINT_NAME
     tokenizer = Tokenizer()
     check_config(cfg, tokenizer)  # bad values are refused before anything is written
     device = resolve_device(cfg.device)
@@ -175,9 +178,14 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         resuming, source = prepare(cfg, out, run)  # again: another train may have written here before we locked
         state = load_checkpoint(ckpt_path) if resuming else None
         total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)  # whole updates only
-        if state is not None and state["update"] >= total_updates:
-            print(f"{run}: complete ({state['update']} updates, {state['step']:,} steps); nothing to do")
+        shipped = None if resuming or not (run / WEIGHTS_NAME).exists() else load_checkpoint(run / WEIGHTS_NAME)
+        if (state or shipped) is not None and (state or shipped)["update"] >= total_updates:
+            done = state or shipped
+            print(f"{run}: complete ({done['update']} updates, {done['step']:,} steps); nothing to do")
             return run
+        if shipped is not None:
+            raise RunError(f"{run} holds the final weights of a finished run ({shipped['step']:,} steps) but not "
+                           "its optimizer and RNG state, so it cannot be lengthened; train it anew elsewhere")
 
         # --- build ---
         agent = make_agent(cfg.model, tokenizer).to(device)

@@ -59,12 +59,9 @@ class Recording:
 
 
 def load_agent(path: str | Path, device: str = "cpu") -> tuple[torch.nn.Module, Tokenizer]:
-    """A trained agent and its tokenizer from a run directory or its checkpoint.pt."""
+    """A trained agent and its tokenizer from a run directory or its checkpoint.pt / weights.pt."""
     path = Path(path)
     run = path.parent if path.suffix == ".pt" else path
-    if not (run / "checkpoint.pt").is_file():
-        raise FileNotFoundError(f"no checkpoint.pt in {run} (expected a run directory such as "
-                                "runs/multitask/lambert/seed0)")
     _, agent, tokenizer = load_run(run, resolve_device(device))
     return agent, tokenizer
 

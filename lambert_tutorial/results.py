@@ -13,7 +13,7 @@ from lambert_tutorial.config import from_dict, to_dict
 from lambert_tutorial.envs import FETCH, GOTO_DOOR
 from lambert_tutorial.explorer import load_agent, record_episode
 from lambert_tutorial.plots import reward_curves, reward_per_mission, save_figure
-from lambert_tutorial.runlog import flatten_config, config_differences, read_config
+from lambert_tutorial.runlog import CHECKPOINT_NAME, WEIGHTS_NAME, config_differences, flatten_config, read_config
 
 RunCurves = dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]]
 
@@ -78,7 +78,7 @@ def make_figures(runs: Path, out: Path) -> list[Path]:
     written = [save_figure(reward_curves(curves), out / "reward_curves.png")]
     written.append(save_figure(reward_per_mission(load_per_mission(runs)), out / "reward_per_mission.png"))
     lambert_runs = seed_dirs(runs, "multitask").get("lambert", [])
-    if lambert_runs and (lambert_runs[0] / "checkpoint.pt").exists():
+    if lambert_runs and any((lambert_runs[0] / name).exists() for name in (CHECKPOINT_NAME, WEIGHTS_NAME)):
         written += attention_figures(lambert_runs[0], out)
     return written
 

@@ -15,6 +15,8 @@ import numpy as np
 import torch
 
 CONFIG_NAME = "config.json"
+CHECKPOINT_NAME = "checkpoint.pt"  # while a run trains: everything a resume needs
+WEIGHTS_NAME = "weights.pt"  # a finished run as results/ ships it: the agent's weights and where it stopped
 TEMP_SUFFIX = ".tmp-"  # atomic_write's temp files are ".<name>.tmp-<pid>"; a SIGKILL can leave one behind
 # Substrings of torch's weights_only refusals (as opposed to plain corruption).
 _UNSAFE_MARKERS = ("GLOBAL", "Can only create new object", "reduce for unrecognized")
@@ -142,6 +144,29 @@ def load_checkpoint(path: Path) -> dict:
     if not isinstance(state, dict):
         raise CheckpointError(f"checkpoint {path} holds a {type(state).__name__}, expected a dict")
     return state
+
+
+def load_final(run: Path) -> dict:
+    """A run's latest state ('agent', 'update', 'step', 'complete'): checkpoint.pt, else the shipped weights.pt."""
+    run = Path(run)
+    for name in (CHECKPOINT_NAME, WEIGHTS_NAME):
+        if (run / name).is_file():
+            return load_checkpoint(run / name)
+    raise FileNotFoundError(f"no {CHECKPOINT_NAME} or {WEIGHTS_NAME} in {run} (expected a run directory such as "
+                            "runs/multitask/lambert/seed0)")
+
+
+def keep_final_weights(run: Path) -> Path:
+    """Replace a finished run's checkpoint.pt by weights.pt, its final weights only (optimizer, RNG, envs dropped)."""
+    run = Path(run)
+    if (run / WEIGHTS_NAME).is_file() and not (run / CHECKPOINT_NAME).exists():
+        return run / WEIGHTS_NAME
+    state = load_checkpoint(run / CHECKPOINT_NAME)
+    if not state["complete"]:
+        raise ValueError(f"{run} is not finished (step {state['step']:,}); only a finished run keeps weights only")
+    save_checkpoint(run / WEIGHTS_NAME, {k: state[k] for k in ("agent", "update", "step", "complete", "wall_s")})
+    (run / CHECKPOINT_NAME).unlink()
+    return run / WEIGHTS_NAME
 
 
 def capture_rng() -> dict:

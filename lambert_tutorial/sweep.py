@@ -5,7 +5,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import time
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from functools import partial
 from pathlib import Path
 from typing import NamedTuple
 
@@ -16,6 +17,7 @@ from lambert_tutorial.config import MODELS, ExperimentConfig, apply_override, pr
 from lambert_tutorial.evaluate import evaluate
 from lambert_tutorial.experiments import check_config, train
 from lambert_tutorial.runlock import RunError
+from lambert_tutorial.runlog import keep_final_weights
 from lambert_tutorial.tokenizer import Tokenizer
 
 # Multitask first (transfer starts from it), the lamBERT models before the baseline; scratch last.
@@ -42,7 +44,7 @@ def default_jobs() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def job_config(preset: str, job: Job, overrides: tuple[str, ...], device: str) -> ExperimentConfig:
+def job_config(preset: str, job: Job, overrides: tuple[str, ...] = (), device: str = "auto") -> ExperimentConfig:
     """The config of one run of the sweep: the preset's, with the sweep's overrides."""
     cfg = preset_config(preset, job.setting, job.model, job.seed)
     cfg.device = device
@@ -51,49 +53,51 @@ def job_config(preset: str, job: Job, overrides: tuple[str, ...], device: str) -
     return cfg
 
 
-def run_job(preset: str, out: Path, job: Job, overrides: tuple[str, ...], episodes: int, device: str,
-            command: str | None, threads: int | None = None, progress: bool = False) -> Path:
-    """Train one run of the sweep to the end (resuming), then evaluate it when `episodes` > 0."""
+def run_job(job: Job, preset: str, out: Path, overrides: tuple[str, ...] = (), episodes: int = 0,
+            device: str = "auto", command: str | None = None, weights_only: bool = False, threads: int | None = None,
+            progress: bool = False) -> Path:
+    """Train one run of the sweep to the end (resuming), evaluate it when `episodes` > 0, and with
+    `weights_only` keep only its final weights (weights.pt, as results/ ships runs)."""
     if threads is not None:
         torch.set_num_threads(threads)
     cfg = job_config(preset, job, overrides, device)
     run = train(cfg, out, progress=progress, command=command and f"{command}  (its run {job})")
     if episodes and not (run / "per_mission.json").exists():
         evaluate(run, episodes, device)
+    if weights_only:
+        keep_final_weights(run)
     return run
 
 
 def sweep(preset: str, out: Path, seeds=SEEDS, models=MODELS, settings=SWEEP_ORDER, jobs: int = 1,
-          episodes: int = 0, device: str = "auto", overrides: tuple[str, ...] = (), progress: bool = True,
-          command: str | None = None) -> list[Path]:
-    """Train (and evaluate) every run; `jobs` > 1 runs that many at once in worker processes, each with
-    1/jobs of the threads. A transfer run starts once its multitask run has finished. Finished runs are skipped."""
+          progress: bool = True, **job_options) -> list[Path]:
+    """Train every run of a preset (finished runs are skipped). `jobs` > 1 runs that many at once in worker
+    processes with 1/jobs of the threads each; a transfer run starts once its multitask run has finished.
+    `job_options`: run_job's overrides, episodes, device, command, weights_only."""
     out = Path(out)
     order = sweep_jobs(models, seeds, settings)
     tokenizer = Tokenizer()
     for job in order:  # a bad value is refused before any run starts
-        check_config(job_config(preset, job, overrides, device), tokenizer)
+        check_config(job_config(preset, job, job_options.get("overrides", ()), job_options.get("device", "auto")),
+                     tokenizer)
+    work = partial(run_job, preset=preset, out=out, **job_options)
     if jobs == 1:  # in this process, one after another, each with its own progress bar
-        return [run_job(preset, out, job, overrides, episodes, device, command, progress=progress) for job in order]
+        return [work(job, progress=progress) for job in order]
     threads = max(1, torch.get_num_threads() // jobs)
-    in_sweep = set(order)
+    bar = tqdm(total=len(order), unit="run", desc=f"sweep ({jobs} jobs x {threads} threads)", disable=not progress)
     finished: dict[Job, Path] = {}
     failed: dict[Job, str] = {}
-    pending = list(order)
-    running: dict[Future, Job] = {}
-    bar = tqdm(total=len(order), unit="run", desc=f"sweep ({jobs} jobs x {threads} threads)", disable=not progress)
-    spawn = multiprocessing.get_context("spawn")  # a fresh interpreter per worker: no forked OpenMP state
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool:
+    pending, running = list(order), {}
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         while pending or running:
             for job in list(pending):
-                source = Job("multitask", job.model, job.seed)
-                blocked = job.setting == "transfer" and source in in_sweep and source not in finished
-                if source in failed and job.setting == "transfer":
+                source = Job("multitask", job.model, job.seed) if job.setting == "transfer" else None
+                if source in failed:
                     pending.remove(job)
                     failed[job] = f"its multitask run {source} failed"
-                elif len(running) < jobs and not blocked:
+                elif len(running) < jobs and (source is None or source not in order or source in finished):
                     pending.remove(job)
-                    running[pool.submit(run_job, preset, out, job, overrides, episodes, device, command, threads)] = job
+                    running[pool.submit(work, job, threads=threads)] = job
             if not running:
                 break
             done, _ = wait(running, return_when=FIRST_COMPLETED)
@@ -101,13 +105,11 @@ def sweep(preset: str, out: Path, seeds=SEEDS, models=MODELS, settings=SWEEP_ORD
                 job = running.pop(future)
                 try:
                     finished[job] = future.result()
-                    bar.write(f"{time.strftime('%H:%M:%S')} finished {job}")
                 except Exception as e:  # the others go on; the failure is reported at the end
                     failed[job] = f"{type(e).__name__}: {e}"
-                    bar.write(f"{time.strftime('%H:%M:%S')} FAILED {job}: {e}")
+                bar.write(f"{time.strftime('%H:%M:%S')} {'FAILED' if job in failed else 'finished'} {job}")
                 bar.update()
     bar.close()
     if failed:
         raise RunError("; ".join(f"{job} ({why})" for job, why in failed.items()))
     return [finished[job] for job in order]
-

@@ -123,7 +123,7 @@ def test_load_agent_from_run_dir_or_checkpoint(tmp_path, agent):
     for path in (tmp_path, tmp_path / "checkpoint.pt"):
         loaded, tok = load_agent(path)
         torch.testing.assert_close(loaded.state_dict(), agent.state_dict())
-    with pytest.raises(FileNotFoundError, match="no checkpoint.pt in"):
+    with pytest.raises(FileNotFoundError, match="no checkpoint.pt or weights.pt in"):
         load_agent(tmp_path / "missing")
 
 

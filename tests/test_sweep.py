@@ -1,6 +1,11 @@
+import pytest
 import torch
 
-from lambert_tutorial.runlog import load_checkpoint
+from lambert_tutorial.cli import main
+from lambert_tutorial.config import quick
+from lambert_tutorial.experiments import train
+from lambert_tutorial.explorer import load_agent
+from lambert_tutorial.runlog import keep_final_weights, load_checkpoint, load_final, save_checkpoint
 from lambert_tutorial.sweep import Job, sweep, sweep_jobs
 
 
@@ -22,3 +27,30 @@ def test_two_jobs_train_the_same_runs_as_one_after_another(tmp_path):
         assert a["complete"] and b["complete"]
         assert all(torch.equal(a["agent"][k], b["agent"][k]) for k in a["agent"])
         assert (one / "per_mission.json").read_text() == (two / "per_mission.json").read_text()
+
+
+def test_final_weights_only_ships_each_finished_run_and_it_still_serves_transfer_evaluate_and_train(tmp_path, capsys):
+    runs = sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), episodes=4, weights_only=True, progress=False)
+    assert [r.parent.parent.name for r in runs] == ["multitask", "transfer", "scratch"]  # transfer read weights.pt
+    for run in runs:
+        assert {p.name for p in run.iterdir()} == {"config.json", "log.csv", "history.json", "per_mission.json",
+                                                   "weights.pt"}
+        assert set(torch.load(run / "weights.pt", weights_only=True)) == {"agent", "update", "step", "complete",
+                                                                          "wall_s"}
+    train = ["train", "--setting", "multitask", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
+    capsys.readouterr()
+    assert main(train) == 0 and "complete (2 updates, 128 steps); nothing to do" in capsys.readouterr().out
+    assert main(train + ["--steps", "256"]) == 2
+    assert "cannot be lengthened" in capsys.readouterr().err
+    assert main(["evaluate", "--run", str(runs[0]), "--episodes", "4"]) == 0
+    agent, _ = load_agent(runs[0])
+    assert all(torch.equal(v, load_final(runs[0])["agent"][k]) for k, v in agent.state_dict().items())
+
+
+def test_an_unfinished_run_does_not_drop_its_checkpoint(tmp_path):
+    cfg = quick("scratch", "cnn-gru")
+    run = train(cfg, tmp_path, progress=False)
+    save_checkpoint(run / "checkpoint.pt", {**load_checkpoint(run / "checkpoint.pt"), "complete": False})
+    with pytest.raises(ValueError, match="is not finished \\(step 128\\)"):
+        keep_final_weights(run)
+    assert (run / "checkpoint.pt").exists() and not (run / "weights.pt").exists()
