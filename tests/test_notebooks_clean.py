@@ -9,7 +9,7 @@ import pytest
 NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(p for p in NOTEBOOK_DIR.rglob("*.ipynb") if ".ipynb_checkpoints" not in p.parts)
 IDS = [p.relative_to(NOTEBOOK_DIR).as_posix() for p in NOTEBOOKS]
-READS_QUICK = re.compile(r"""os\.environ\.get\(\s*["']LAMBERT_QUICK["']""")
+READS_QUICK = re.compile(r"""os\.environ\.get\(\s*["']LAMBERT_QUICK["']|from lambert_tutorial\.notebook import parameters""")
 ASSERT_LINE = re.compile(r"^\s*assert\b", re.MULTILINE)
 EXECUTE = "execute it top to bottom: LAMBERT_QUICK=1 jupyter nbconvert --to notebook --execute --inplace"
 
@@ -47,7 +47,14 @@ def test_no_widget_state(path):
 def test_first_code_cell_reads_quick_flag(path):
     cells = code_cells(path)
     assert cells and READS_QUICK.search(source(cells[0])), \
-        f'the first code cell of {path.name} must read LAMBERT_QUICK = os.environ.get("LAMBERT_QUICK", "0") == "1"'
+        f'the first code cell of {path.name} must read LAMBERT_QUICK (directly or through notebook.parameters)'
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
+def test_no_notebook_reads_or_writes_runs_of_its_own_choosing(path):
+    # run directories come from notebook.parameters(): a temporary one in quick mode, never results/ or runs/
+    hard_coded = [i + 1 for i, c in enumerate(code_cells(path)) if re.search(r"""["']\.\./(runs|results)""", source(c))]
+    assert not hard_coded, f"code cells {hard_coded} of {path.name} name ../runs or ../results themselves"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)

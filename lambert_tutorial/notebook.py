@@ -1,0 +1,95 @@
+"""What the notebooks share: the parameters cell's logic, training with a live plot, checks of finished runs."""
+
+from __future__ import annotations
+
+import atexit
+import csv
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from lambert_tutorial.config import MODELS, preset_config
+from lambert_tutorial.experiments import run_dir, train
+from lambert_tutorial.plots import MODEL_COLORS, MODEL_LABELS
+
+REPO = Path(__file__).resolve().parents[1]  # the repository root of a source checkout
+SHIPPED = REPO / "results" / "small"  # the runs this project trained and ships
+OWN_RUNS = REPO / "runs" / "small"  # where TRAIN = True trains (resumes) the small preset
+
+
+@dataclass
+class Parameters:
+    """A notebook's mode: which preset and seeds, where the runs are, and whether the notebook trains them."""
+
+    quick: bool  # LAMBERT_QUICK=1: tiny runs, what the tests execute
+    trains: bool  # the notebook trains (or resumes) its runs; otherwise it reads them
+    preset: str
+    seeds: list[int]
+    runs: Path
+
+    def describe(self) -> str:
+        if self.quick:
+            return (f"quick mode: the quick preset (2 tiny updates per run: the machinery, not learning), "
+                    f"trained in the temporary directory {self.runs}")
+        verb = "training (or resuming)" if self.trains else "reading the shipped runs"
+        return f"{verb}: preset {self.preset!r}, seeds {self.seeds}, runs under {self.runs}"
+
+
+def parameters(train_yourself: bool = False) -> Parameters:
+    """Quick mode (LAMBERT_QUICK=1): a fresh temporary directory, never results/ or runs/. Otherwise the shipped
+    results/small, read only, or with `train_yourself` the small preset trained under runs/small."""
+    if os.environ.get("LAMBERT_QUICK", "0") == "1":
+        runs = Path(tempfile.mkdtemp(prefix="lambert-quick-"))
+        atexit.register(shutil.rmtree, runs, ignore_errors=True)
+        return Parameters(quick=True, trains=True, preset="quick", seeds=[0], runs=runs)
+    if train_yourself:
+        return Parameters(quick=False, trains=True, preset="small", seeds=[0, 1, 2], runs=OWN_RUNS)
+    if not any(SHIPPED.glob("*/*/seed*/log.csv")):
+        raise FileNotFoundError(f"no shipped runs under {SHIPPED}; set TRAIN = True to train them yourself "
+                                "(hours on 2 cores), or LAMBERT_QUICK=1 for the quick form")
+    return Parameters(quick=False, trains=False, preset="small", seeds=[0, 1, 2], runs=SHIPPED)
+
+
+def train_live(params: Parameters, setting: str, models=MODELS):
+    """Train (or resume, or skip if finished) each run, redrawing one return curve per run after every update."""
+    from IPython.display import display
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 3.2))
+    ax = fig.add_subplot()
+    ax.set(xlabel="env steps", ylabel="mean return", ylim=(0, 1), title=f"{setting}: live")
+    handle = display(fig, display_id=True)
+    for model in models:
+        for seed in params.seeds:
+            line, = ax.plot([], [], color=MODEL_COLORS[model], label=f"{MODEL_LABELS[model]}, seed {seed}")
+            xs, ys = [], []
+
+            def redraw(row, line=line, xs=xs, ys=ys):
+                if "return_mean" in row:
+                    xs.append(row["step"])
+                    ys.append(row["return_mean"])
+                    line.set_data(xs, ys)
+                    ax.relim()
+                    ax.autoscale_view(scalex=True, scaley=False)
+                    handle.update(fig)
+
+            train(preset_config(params.preset, setting, model, seed), params.runs, progress=False, on_update=redraw)
+    ax.legend(fontsize=7)
+    handle.update(fig)
+    return fig
+
+
+def runs_are_complete(params: Parameters, setting: str, models=MODELS) -> bool:
+    """Every run is finished, logged each update exactly once, and its returns are MiniGrid rewards."""
+    for model in models:
+        for seed in params.seeds:
+            cfg = preset_config(params.preset, setting, model, seed)
+            with open(run_dir(params.runs, setting, model, seed) / "log.csv", newline="") as f:
+                rows = list(csv.DictReader(f))
+            updates = math.ceil(cfg.total_steps / cfg.steps_per_update)
+            assert [int(r["update"]) for r in rows] == list(range(1, updates + 1)), (model, seed)
+            assert all(0.0 <= float(r["return_mean"]) <= 1.0 for r in rows if r["return_mean"])
+    return True
