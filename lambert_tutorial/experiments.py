@@ -22,7 +22,7 @@ from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlock import RunError, RunLock
 from lambert_tutorial.runlog import (
-    CHECKPOINT_NAME, WEIGHTS_NAME, RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
+    CHECKPOINT_NAME, HISTORY_NAME, WEIGHTS_NAME, RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
     write_config, write_json,
 )
 from lambert_tutorial.runtime import machine, resolve_device, resolve_precision, seed_everything, use_env_processes
@@ -72,7 +72,6 @@ def transfer_source(cfg: ExperimentConfig, out: Path) -> Path:
     return source
 
 
-HISTORY_NAME = "history.json"
 # a resumed run may be lengthened, moved to another device or precision, or step its envs in or out of subprocesses
 RESUMABLE_CHANGES = ("total_steps", "device", "precision", "rollout.env_processes")
 

@@ -169,6 +169,26 @@ def keep_final_weights(run: Path) -> Path:
     return run / WEIGHTS_NAME
 
 
+HISTORY_NAME = "history.json"  # each stretch of a run's training: machine, torch, device, command, steps, wall time
+
+
+def index_runs(root: Path) -> Path:
+    """Write ROOT/runs.json: every run under `root` with the machines, torch, device, command and wall time of
+    each of its stretches of training (from their history.json), and its total wall time."""
+    root = Path(root)
+    runs = {}
+    for history in sorted(root.rglob(HISTORY_NAME)):
+        stretches = json.loads(history.read_text(encoding="utf-8"))["stretches"]
+        runs[history.parent.relative_to(root).as_posix()] = {
+            "wall_h": round(sum(s["wall_s"] for s in stretches) / 3600, 3),
+            "steps": stretches[-1]["to_step"] if stretches else 0,
+            "stretches": [{k: s[k] for k in ("processor", "cpu_count", "threads", "torch", "device", "gpu", "command",
+                                             "started", "from_step", "to_step", "wall_s")} for s in stretches],
+        }
+    write_json(root / "runs.json", {"runs": runs})
+    return root / "runs.json"
+
+
 def capture_rng() -> dict:
     """Python, numpy-global, torch and CUDA RNG states as weights_only-loadable values."""
     version, internal, gauss_next = random.getstate()

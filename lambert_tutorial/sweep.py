@@ -17,7 +17,7 @@ from lambert_tutorial.config import MODELS, ExperimentConfig, apply_override, pr
 from lambert_tutorial.evaluate import evaluate
 from lambert_tutorial.experiments import check_config, train
 from lambert_tutorial.runlock import RunError
-from lambert_tutorial.runlog import keep_final_weights
+from lambert_tutorial.runlog import index_runs, keep_final_weights
 from lambert_tutorial.tokenizer import Tokenizer
 
 # Multitask first (transfer starts from it), the lamBERT models before the baseline; scratch last.
@@ -82,7 +82,9 @@ def sweep(preset: str, out: Path, seeds=SEEDS, models=MODELS, settings=SWEEP_ORD
                      tokenizer)
     work = partial(run_job, preset=preset, out=out, **job_options)
     if jobs == 1:  # in this process, one after another, each with its own progress bar
-        return [work(job, progress=progress) for job in order]
+        runs = [work(job, progress=progress) for job in order]
+        index_runs(out)
+        return runs
     threads = max(1, torch.get_num_threads() // jobs)
     bar = tqdm(total=len(order), unit="run", desc=f"sweep ({jobs} jobs x {threads} threads)", disable=not progress)
     finished: dict[Job, Path] = {}
@@ -109,6 +111,7 @@ def sweep(preset: str, out: Path, seeds=SEEDS, models=MODELS, settings=SWEEP_ORD
                     failed[job] = f"{type(e).__name__}: {e}"
                 bar.write(f"{time.strftime('%H:%M:%S')} {'FAILED' if job in failed else 'finished'} {job}")
                 bar.update()
+                index_runs(out)
     bar.close()
     if failed:
         raise RunError("; ".join(f"{job} ({why})" for job, why in failed.items()))

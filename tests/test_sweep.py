@@ -1,3 +1,5 @@
+import json
+
 import pytest
 import torch
 
@@ -54,3 +56,13 @@ def test_an_unfinished_run_does_not_drop_its_checkpoint(tmp_path):
     with pytest.raises(ValueError, match="is not finished \\(step 128\\)"):
         keep_final_weights(run)
     assert (run / "checkpoint.pt").exists() and not (run / "weights.pt").exists()
+
+
+def test_the_sweep_indexes_its_runs_in_runs_json(tmp_path):
+    sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), settings=("scratch", "multitask"), progress=False)
+    runs = json.loads((tmp_path / "runs.json").read_text())["runs"]
+    assert set(runs) == {"multitask/cnn-gru/seed0", "scratch/cnn-gru/seed0"}
+    for run in runs.values():
+        (stretch,) = run["stretches"]
+        assert stretch["processor"] and stretch["cpu_count"] >= 1 and stretch["torch"] == torch.__version__
+        assert stretch["device"] == "cpu" and run["steps"] == 128 and run["wall_h"] >= 0
