@@ -1,8 +1,11 @@
-"""The paper's attention figure (Fig. 6) and the explorer's view: the [CLS] row of a layer, split by the token layout."""
+"""The paper's attention figure (Fig. 6) and the explorer's view: the [CLS] row of a layer, split by the token layout.
+
+Each head gets its own 7x7 type map and color map, every map of a figure on one color scale, the agent's cell
+marked; the word weights are grouped bars, one color per head.
+"""
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -12,6 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from lambert_tutorial.envs import VIEW_SIZE
+from lambert_tutorial.plots import stamp
 from lambert_tutorial.tokenizer import LANGUAGE_START, N_VISION
 
 WORD_START = LANGUAGE_START  # the first word of a sequence
@@ -35,22 +39,13 @@ def split_cls_row(cls_row: np.ndarray, n_words: int) -> ClsAttention:
     return ClsAttention(vision[:, 0], vision[:, 1], cls_row[:, WORD_START:WORD_START + n_words])
 
 
+MAP_CMAP = "magma_r"  # white for no weight, dark for the most: peaks read at a glance
+AGENT_CELL = (VIEW_SIZE - 1, VIEW_SIZE // 2)  # (row, col) of the agent in its own view, facing up
+
+
 def head_colors(heads: Sequence[int]) -> np.ndarray:
     """One RGBA color per head index (tab10), the same in every attention figure: (len(heads), 4)."""
     return colormaps["tab10"](np.asarray(heads) % 10)
-
-
-def head_mosaic(maps: np.ndarray, heads: Sequence[int], scale: np.ndarray) -> np.ndarray:
-    """Maps (H, 7, 7) -> RGBA (7s, 7s, 4): each cell cut into s x s sub-cells, head k's color at alpha map/scale[k]."""
-    # Blending the heads into one color per cell mixes them into muddy hues and hides which head looks where;
-    # a sub-cell per head keeps the paper's "one color per head" readable within a single 7x7 map.
-    s = math.ceil(math.sqrt(len(maps)))
-    rgba = np.zeros((VIEW_SIZE, s, VIEW_SIZE, s, 4))  # (row, sub-row, col, sub-col, RGBA)
-    for k, color in enumerate(head_colors(heads)):
-        r, c = divmod(k, s)
-        rgba[:, r, :, c, :3] = color[:3]
-        rgba[:, r, :, c, 3] = np.clip(maps[k] / scale[k], 0, 1)
-    return rgba.reshape(VIEW_SIZE * s, VIEW_SIZE * s, 4)
 
 
 def _frame_panel(ax: Axes, frame: np.ndarray, view_box: Sequence[int] | None, title: str) -> None:
@@ -63,17 +58,18 @@ def _frame_panel(ax: Axes, frame: np.ndarray, view_box: Sequence[int] | None, ti
     ax.set_axis_off()
 
 
-def _map_panel(ax: Axes, maps: np.ndarray, heads: Sequence[int], scale: np.ndarray, title: str,
-               view: np.ndarray | None) -> None:
-    """One channel's 7x7 map of the heads, over white or over the agent's view (agent at the bottom centre)."""
+def _map_panel(ax: Axes, weights: np.ndarray, vmax: float, title: str, title_color, view: np.ndarray | None):
+    """One head's 7x7 map of one channel on the figure's scale, the agent's cell marked; over its view if given."""
     if view is not None:
         ax.imshow(view, extent=CELL_EXTENT)
-    ax.imshow(head_mosaic(maps, heads, scale), extent=CELL_EXTENT, interpolation="nearest")
-    borders = np.arange(VIEW_SIZE + 1) - 0.5  # cell borders keep each cell's group of head sub-cells together
-    ax.hlines(borders, -0.5, VIEW_SIZE - 0.5, color="0.3", linewidth=1.2)
-    ax.vlines(borders, -0.5, VIEW_SIZE - 0.5, color="0.3", linewidth=1.2)
-    ax.set_axis_off()
-    ax.set_title(title, fontsize=9)
+    image = ax.imshow(weights, cmap=MAP_CMAP, vmin=0, vmax=vmax, extent=CELL_EXTENT, interpolation="nearest",
+                      alpha=0.7 if view is not None else 1.0)
+    row, col = AGENT_CELL
+    ax.plot(col, row, marker="^", markersize=7, color="tab:cyan", markeredgecolor="black", linestyle="none")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(title, fontsize=8, color=title_color)
+    return image
 
 
 def _word_panel(ax: Axes, weights: np.ndarray, words: Sequence[str], heads: Sequence[int]) -> None:
@@ -86,51 +82,65 @@ def _word_panel(ax: Axes, weights: np.ndarray, words: Sequence[str], heads: Sequ
     ax.set_title("words", fontsize=9)
 
 
-def _attention_panels(axes: Sequence[Axes], frame: np.ndarray, view_box, att: ClsAttention, words: Sequence[str],
-                      heads: Sequence[int], view: np.ndarray | None, title: str) -> None:
-    """Frame, type map, color map, word bars of one step on four axes."""
-    # Each head is scaled by its own peak over both channels: every head shows, and type vs color stays comparable.
-    scale = np.maximum(att.type.max(axis=(1, 2)), att.color.max(axis=(1, 2))).clip(min=1e-12)  # (heads,)
+def _step_row(axes: Sequence[Axes], frame: np.ndarray, view_box, att: ClsAttention, words: Sequence[str],
+              heads: Sequence[int], vmax: float, view: np.ndarray | None, title: str):
+    """One step on 2 + 2 x heads axes: frame, each head's type map, each head's color map, word bars."""
     _frame_panel(axes[0], frame, view_box, title)
-    _map_panel(axes[1], att.type, heads, scale, "object type", view)
-    _map_panel(axes[2], att.color, heads, scale, "color", view)
-    _word_panel(axes[3], att.words, words, heads)
+    colors = head_colors(heads)
+    n = len(heads)
+    for k, head in enumerate(heads):
+        image = _map_panel(axes[1 + k], att.type[k], vmax, f"head {head + 1}: type", colors[k], view)
+        _map_panel(axes[1 + n + k], att.color[k], vmax, f"head {head + 1}: color", colors[k], view)
+    _word_panel(axes[-1], att.words, words, heads)
+    return image
+
+
+def _layout(fig: Figure, rows: int, heads: int):
+    """(rows, 2 + 2 x heads) axes: frame, type maps, color maps, words."""
+    return fig.subplots(rows, 2 + 2 * heads, squeeze=False, width_ratios=(1.3, *[1] * (2 * heads), 1.8))
 
 
 def explorer_view(frame: np.ndarray, view_box: Sequence[int] | None, att: ClsAttention, words: Sequence[str],
-                  heads: Sequence[int], view: np.ndarray | None = None, title: str = "") -> Figure:
-    """One step of the explorer in a row: frame with the view outlined, type map, color map, word bars."""
-    fig = Figure(figsize=(12, 3.3))
-    axes = fig.subplots(1, 4, width_ratios=(1, 1, 1, 1.2))
-    fig.subplots_adjust(left=0.01, right=0.93, bottom=0.18, top=0.9, wspace=0.12)  # fixed: twice as fast as constrained
-    _attention_panels(axes, frame, view_box, att, words, heads, view, title)
-    axes[3].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1, 1))
-    return fig
+                  heads: Sequence[int], view: np.ndarray | None = None, title: str = "",
+                  stamp_text: str | None = None) -> Figure:
+    """One step of the explorer in a row: frame with the view outlined, each head's two maps, word bars."""
+    fig = Figure(figsize=(2.6 + 1.45 * 2 * len(heads) + 2.4, 2.9), layout="constrained")
+    axes = _layout(fig, 1, len(heads))[0]
+    vmax = max(float(att.type.max()), float(att.color.max()), 1e-12)
+    image = _step_row(axes, frame, view_box, att, words, heads, vmax, view, title)
+    fig.colorbar(image, ax=axes[1:-1].tolist(), shrink=0.8, label="attention weight", pad=0.01)
+    axes[-1].legend(fontsize=7, loc="upper right")
+    return stamp(fig, stamp_text)
 
 
 def attention_figure(frames: np.ndarray, cls_rows: np.ndarray, words: Sequence[str], layer: int = 1,
                      steps: Sequence[int] | None = None, view_boxes: np.ndarray | None = None,
-                     title: str | None = None) -> Figure:
+                     title: str | None = None, stamp_text: str | None = None) -> Figure:
     """Paper Fig. 6: [CLS] attention of one layer (default the second) at a few steps of an episode.
 
-    frames (T, H, W, 3), cls_rows (T, layers, heads, L); columns are steps, rows frame / type / color / words.
+    frames (T, H, W, 3), cls_rows (T, layers, heads, L); one row per step: frame, each head's type map, each
+    head's color map (all maps on one scale), word bars.
     """
     cls_rows = np.asarray(cls_rows)
     if cls_rows.ndim != 4 or len(cls_rows) != len(frames):
         raise ValueError(f"cls_rows must be (T={len(frames)}, layers, heads, L), got {cls_rows.shape}")
     if not 0 <= layer < cls_rows.shape[1]:
         raise ValueError(f"layer {layer} out of range: the model has {cls_rows.shape[1]} layers (0-based)")
-    steps = list(np.unique(np.linspace(0, len(frames) - 1, min(6, len(frames))).round().astype(int))
+    steps = list(np.unique(np.linspace(0, len(frames) - 1, min(5, len(frames))).round().astype(int))
                  if steps is None else steps)
     if not steps or not all(0 <= t < len(frames) for t in steps):
         raise ValueError(f"steps {steps} must be non-empty and within 0..{len(frames) - 1}")
     heads = list(range(cls_rows.shape[2]))
-    fig = Figure(figsize=(2.4 * len(steps) + 0.6, 9.2), layout="constrained")
-    axes = fig.subplots(4, len(steps), squeeze=False, height_ratios=(1, 1, 1, 0.9), sharey="row")
-    for col, t in enumerate(steps):
-        att = split_cls_row(cls_rows[t, layer], len(words))
+    atts = [split_cls_row(cls_rows[t, layer], len(words)) for t in steps]
+    vmax = max(max(float(a.type.max()), float(a.color.max())) for a in atts + [atts[0]])
+    fig = Figure(figsize=(2.6 + 1.45 * 2 * len(heads) + 2.4, 2.3 * len(steps) + 0.6), layout="constrained")
+    axes = _layout(fig, len(steps), len(heads))
+    for row, (t, att) in enumerate(zip(steps, atts)):
         box = None if view_boxes is None else view_boxes[t]
-        _attention_panels(axes[:, col], frames[t], box, att, words, heads, None, f"step {t}")
-    axes[3, -1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1, 1))
-    fig.suptitle(title or f"[CLS] attention of layer {layer + 1}, one color per head")
-    return fig
+        image = _step_row(axes[row], frames[t], box, att, words, heads, max(vmax, 1e-12), None, f"step {t}")
+    for row in axes[1:]:
+        row[-1].sharey(axes[0][-1])  # word weights comparable from step to step
+    fig.colorbar(image, ax=axes[:, 1:-1].ravel().tolist(), shrink=0.6, label="attention weight (all maps)", pad=0.01)
+    axes[0][-1].legend(fontsize=7, loc="upper right")
+    fig.suptitle(title or f"[CLS] attention of layer {layer + 1}; the agent's cell is marked")
+    return stamp(fig, stamp_text)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -11,7 +12,7 @@ import torch
 
 from lambert_tutorial.agents import make_agent
 from lambert_tutorial.config import ExperimentConfig, from_dict
-from lambert_tutorial.envs import Episode, make_vector_env, task_name, verb_phrase
+from lambert_tutorial.envs import N_ACTIONS, Episode, EpisodeTracker, make_vector_env, task_name, verb_phrase
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlog import load_final, read_config, write_json
 from lambert_tutorial.runtime import resolve_device, seed_everything
@@ -50,6 +51,22 @@ def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: 
             per_env[e.env].append(e)
     envs.close()
     return [e for i in range(n_envs) for e in per_env[i][:quota]]  # equal episodes per env: no short-episode bias
+
+
+@functools.lru_cache(maxsize=None)
+def random_policy_return(env_id: str, episodes: int = 300, seed: int = EVAL_SEED_OFFSET) -> float:
+    """Mean return of uniformly random actions on a task: the chance level the reward figures draw."""
+    envs = make_vector_env([env_id], 16)
+    tracker = EpisodeTracker(envs.num_envs)
+    rng = np.random.default_rng(seed)
+    obs, returns = envs.reset(seed), []
+    while len(returns) < episodes:
+        step = envs.step(rng.integers(0, N_ACTIONS, envs.num_envs))
+        returns += [e.ret for e in tracker.update(step.rewards, step.terminated | step.truncated, obs["mission"],
+                                                  envs.task_of)]
+        obs = step.obs
+    envs.close()
+    return float(np.mean(returns[:episodes]))
 
 
 def group_returns(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict[str, dict[str, list[float]]]:

@@ -24,6 +24,15 @@ SETTING_TITLES = {
 }
 
 Curve = tuple[np.ndarray, np.ndarray]
+NOT_TRAINED = "not trained"  # the stamp on figures of quick-preset or untrained runs
+
+
+def stamp(fig: Figure, text: str | None) -> Figure:
+    """Write `text` (e.g. 'not trained') across the figure, so that an untrained picture is never taken for a result."""
+    if text:
+        fig.text(0.5, 0.5, text, ha="center", va="center", rotation=20, fontsize=48, color="tab:red", alpha=0.35,
+                 fontweight="bold", zorder=10)
+    return fig
 
 
 def _check_curve(steps: np.ndarray, values: np.ndarray, i: int) -> None:
@@ -89,17 +98,26 @@ def _curve_panel(ax: Axes, runs: Mapping[str, list[Curve]] | None, band: float) 
     ax.legend(loc="lower right")
 
 
-def reward_curves(curves: Mapping[str, Mapping[str, list[Curve]]], band: float = 0.5) -> Figure:
-    """Fig. 3: mean return vs env steps per setting, shaded mean ± band·σ over seeds."""
+def _chance_line(ax: Axes, level: float | None) -> None:
+    """The random policy's return as a dashed line: learning reads against chance."""
+    if level is not None:
+        ax.axhline(level, color="0.4", linestyle="--", linewidth=1, label=f"random policy ({level:.2f})")
+
+
+def reward_curves(curves: Mapping[str, Mapping[str, list[Curve]]], band: float = 0.5,
+                  chance: Mapping[str, float] | None = None, stamp_text: str | None = None) -> Figure:
+    """Fig. 3: mean return vs env steps per setting, shaded mean ± band·σ over seeds; `chance[setting]`, the
+    random policy's return, dashed; `stamp_text` (e.g. 'not trained') across the figure."""
     fig = Figure(figsize=(15, 4.2), layout="constrained")
     axes = fig.subplots(1, len(SETTINGS))
     for ax, setting in zip(axes, SETTINGS):
+        _chance_line(ax, (chance or {}).get(setting))
         _curve_panel(ax, curves.get(setting), band)
         ax.set_title(SETTING_TITLES[setting])
         ax.set_xlabel("env steps")
         ax.set_ylabel("return")
         ax.set_ylim(0, 1)  # MiniGrid rewards lie in [0, 1]; a fixed axis keeps panels comparable
-    return fig
+    return stamp(fig, stamp_text)
 
 
 def _phrase_stats(seeds: list[Mapping[str, float]], phrases: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -112,8 +130,10 @@ def _phrase_stats(seeds: list[Mapping[str, float]], phrases: Sequence[str]) -> t
     return np.array(means), np.array(stds)
 
 
-def reward_per_mission(results: Mapping[str, list[Mapping[str, float]]], band: float = 0.5) -> Figure:
-    """Grouped bars of mean reward per verb phrase and model, error bars ± band·σ over seeds."""
+def reward_per_mission(results: Mapping[str, list[Mapping[str, float]]], band: float = 0.5,
+                       chance: Mapping[str, float] | None = None, stamp_text: str | None = None) -> Figure:
+    """Grouped bars of mean reward per verb phrase and model, error bars ± band·σ over seeds; `chance[phrase]`,
+    the random policy's return on that phrase's task, as a dashed segment over its group."""
     fig = Figure(figsize=(10, 4.2), layout="constrained")
     ax = fig.subplots()
     results = {m: seeds for m, seeds in results.items() if seeds}
@@ -122,7 +142,7 @@ def reward_per_mission(results: Mapping[str, list[Mapping[str, float]]], band: f
     ax.set_ylabel("reward")
     if not phrases:
         _no_runs(ax)
-        return fig
+        return stamp(fig, stamp_text)
     models = _ordered_models(list(results))
     width = 0.8 / len(models)
     x = np.arange(len(phrases))
@@ -130,9 +150,13 @@ def reward_per_mission(results: Mapping[str, list[Mapping[str, float]]], band: f
         mean, std = _phrase_stats(results[model], phrases)
         ax.bar(x + (k - (len(models) - 1) / 2) * width, mean, width, yerr=band * std, capsize=3,
                color=MODEL_COLORS.get(model), label=_seeds_label(model, len(results[model])))
+    for i, phrase in enumerate(phrases):
+        if phrase in (chance or {}):
+            ax.hlines(chance[phrase], i - 0.45, i + 0.45, color="0.2", linestyle="--", linewidth=1.2, zorder=3,
+                      label="random policy" if i == 0 else None)
     ax.set_xticks(x, [f'"{p}"' for p in phrases])
     ax.legend(loc="upper right")
-    return fig
+    return stamp(fig, stamp_text)
 
 
 def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:

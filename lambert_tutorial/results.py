@@ -10,9 +10,11 @@ import numpy as np
 
 from lambert_tutorial.attention_plots import attention_figure
 from lambert_tutorial.config import from_dict, to_dict
-from lambert_tutorial.envs import FETCH, GOTO_DOOR
+from lambert_tutorial.envs import FETCH, GOTO_DOOR, verb_phrase
+from lambert_tutorial.evaluate import random_policy_return
+from lambert_tutorial.experiments import env_missions
 from lambert_tutorial.explorer import load_agent, record_episode
-from lambert_tutorial.plots import reward_curves, reward_per_mission, save_figure
+from lambert_tutorial.plots import NOT_TRAINED, reward_curves, reward_per_mission, save_figure
 from lambert_tutorial.runlog import CHECKPOINT_NAME, WEIGHTS_NAME, config_differences, flatten_config, read_config
 
 RunCurves = dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]]
@@ -57,29 +59,53 @@ ATTENTION_CASES = {"attention_gotodoor.png": (GOTO_DOOR, "go to the green door")
                    "attention_fetch.png": (FETCH, "fetch a yellow ball")}
 
 
-def attention_figures(run: Path, out: Path) -> list[Path]:
+def attention_figures(run: Path, out: Path, stamp_text: str | None = None) -> list[Path]:
     """Layer-2 [CLS] attention along one episode of each multitask task, with the run's final lamBERT."""
     agent, tokenizer = load_agent(run)
     written = []
     for name, (env_id, mission) in ATTENTION_CASES.items():
         rec = record_episode(agent, tokenizer, env_id, seed=0, mission=mission, max_steps=ATTENTION_STEPS)
         fig = attention_figure(rec.frames, rec.cls_rows, rec.words, layer=1, view_boxes=rec.view_boxes,
-                               title=f"{mission!r}: [CLS] attention of layer 2, one color per head")
+                               title=f"{mission!r}: [CLS] attention of layer 2", stamp_text=stamp_text)
         written.append(save_figure(fig, out / name))
     return written
 
 
+def chance_levels(runs: list[Path]) -> tuple[dict[str, float], dict[str, float]]:
+    """The random policy's return per setting (the mean over its tasks) and per verb phrase of the multitask tasks."""
+    per_setting, per_phrase = {}, {}
+    for run in runs:
+        cfg = from_dict(read_config(run))
+        returns = {env_id: random_policy_return(env_id) for env_id in cfg.env_ids}
+        per_setting.setdefault(cfg.setting, float(np.mean(list(returns.values()))))
+        if cfg.setting == "multitask":
+            for env_id, level in returns.items():
+                for mission in env_missions(env_id):
+                    per_phrase.setdefault(verb_phrase(mission), level)
+    return per_setting, per_phrase
+
+
 def make_figures(runs: Path, out: Path) -> list[Path]:
-    """reward_curves.png, reward_per_mission.png and, given a multitask lamBERT run, the attention figures."""
+    """reward_curves.png, reward_per_mission.png and, given a multitask lamBERT run, the attention figures;
+    runs of the quick preset are stamped 'not trained'."""
     runs, out = Path(runs), Path(out)
     if not runs.is_dir():
         raise FileNotFoundError(f"runs directory {runs} does not exist")
+    found = run_dirs(runs)
+    if not found:
+        raise FileNotFoundError(f"no runs under {runs} (run directories hold config.json and log.csv)")
+    quick = any(read_config(run).get("preset") == "quick" for run in found)
+    stamp_text = NOT_TRAINED if quick else None
+    per_setting, per_phrase = chance_levels([next(r for r in found if r.parent.parent.name == s)
+                                             for s in {r.parent.parent.name for r in found}])
     curves = {s: c for s, c in load_curves(runs).items() if c}
-    written = [save_figure(reward_curves(curves), out / "reward_curves.png")]
-    written.append(save_figure(reward_per_mission(load_per_mission(runs)), out / "reward_per_mission.png"))
+    written = [save_figure(reward_curves(curves, chance=per_setting, stamp_text=stamp_text),
+                           out / "reward_curves.png")]
+    written.append(save_figure(reward_per_mission(load_per_mission(runs), chance=per_phrase, stamp_text=stamp_text),
+                               out / "reward_per_mission.png"))
     lambert_runs = seed_dirs(runs, "multitask").get("lambert", [])
     if lambert_runs and any((lambert_runs[0] / name).exists() for name in (CHECKPOINT_NAME, WEIGHTS_NAME)):
-        written += attention_figures(lambert_runs[0], out)
+        written += attention_figures(lambert_runs[0], out, stamp_text)
     return written
 
 

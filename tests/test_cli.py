@@ -38,7 +38,7 @@ def test_train_quick_writes_the_run_and_a_second_call_says_complete(model, tmp_p
     args = ["train", "--setting", "multitask", "--model", model, "--preset", "quick", "--out", str(tmp_path)]
     assert main(args) == 0
     run = tmp_path / "multitask" / model / "seed0"
-    assert {p.name for p in run.iterdir()} == {"config.json", "log.csv", "checkpoint.pt"}
+    assert {p.name for p in run.iterdir()} == {"config.json", "log.csv", "checkpoint.pt", "history.json"}
     rows = read_log(run)
     assert [r["update"] for r in rows] == ["1", "2"] and rows[-1]["step"] == "128"
     for column in ("return_mean", "episodes", "fps", "wall_s", "loss_ppo", "loss_mask", "entropy", "value_loss",

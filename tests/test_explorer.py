@@ -10,8 +10,8 @@ from lambert_tutorial.agents import make_agent
 from lambert_tutorial.config import ModelConfig, quick, to_dict
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, VIEW_SIZE, make_env
 from lambert_tutorial.explorer import ALL_HEADS, Explorer, load_agent, record_episode, view_box
-from lambert_tutorial.attention_plots import (WORD_START, attention_figure, explorer_view, head_colors,
-                                              head_mosaic, split_cls_row)
+from lambert_tutorial.plots import NOT_TRAINED
+from lambert_tutorial.attention_plots import WORD_START, attention_figure, explorer_view, split_cls_row
 from lambert_tutorial.runlog import save_checkpoint, write_config
 from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
 
@@ -179,37 +179,47 @@ def test_split_cls_row_follows_the_token_layout():
         split_cls_row(row[:, :101], 4)
 
 
-def test_head_mosaic_one_color_per_head_sub_cell():
-    maps = np.random.default_rng(0).random((4, 7, 7))
-    scale = maps.max(axis=(1, 2))
-    rgba = head_mosaic(maps, [0, 1, 2, 3], scale)  # 2x2 sub-cells per cell
-    assert rgba.shape == (14, 14, 4)
-    colors = head_colors([0, 1, 2, 3])
-    for k, (r, c) in enumerate([(0, 0), (0, 1), (1, 0), (1, 1)]):
-        np.testing.assert_allclose(rgba[r::2, c::2, 3], maps[k] / scale[k])
-        np.testing.assert_allclose(rgba[r + 2 * 5, c + 2 * 4, :3], colors[k, :3])
-    assert head_mosaic(maps[:1], [2], scale[:1]).shape == (7, 7, 4)
+def map_images(ax):
+    return [im for im in ax.get_images() if im.get_cmap().name == "magma_r"]
 
 
-def test_explorer_view_panels_and_view_outline(recording):
+def test_explorer_view_gives_each_head_its_own_maps_on_one_scale_and_marks_the_agent(recording):
     att = split_cls_row(recording.cls_rows[0, 1], 5)
     fig = explorer_view(recording.frames[0], recording.view_boxes[0], att, recording.words, [0, 1, 2, 3])
-    assert len(fig.axes) == 4
-    (outline,) = [p for p in fig.axes[0].patches if isinstance(p, Rectangle)]
+    axes = fig.axes[:10]  # frame, 4 type maps, 4 color maps, words (then the colorbar)
+    (outline,) = [p for p in axes[0].patches if isinstance(p, Rectangle)]
     x0, y0, x1, y1 = recording.view_boxes[0]
     assert (outline.get_width(), outline.get_height()) == (x1 - x0, y1 - y0)
-    assert [t.get_text() for t in fig.axes[3].get_xticklabels()] == recording.words
-    assert len(fig.axes[3].patches) == 4 * 5
+    vmax = max(att.type.max(), att.color.max())
+    for k in range(4):
+        (type_map,), (color_map,) = map_images(axes[1 + k]), map_images(axes[5 + k])
+        np.testing.assert_array_equal(type_map.get_array(), att.type[k])
+        np.testing.assert_array_equal(color_map.get_array(), att.color[k])
+        assert type_map.get_clim() == color_map.get_clim() == (0, vmax)  # one scale for every map
+        (marker,) = axes[1 + k].lines
+        assert (marker.get_xdata()[0], marker.get_ydata()[0]) == (3, 6)  # the agent: row 6, column 3
+    assert [t.get_text() for t in axes[9].get_xticklabels()] == recording.words
+    assert len(axes[9].patches) == 4 * 5
+    one = explorer_view(recording.frames[0], recording.view_boxes[0], split_cls_row(recording.cls_rows[0, 1, [2]], 5),
+                        recording.words, [2], stamp_text="not trained")
+    assert len(map_images(one.axes[1])) == len(map_images(one.axes[2])) == 1 and "head 3" in one.axes[1].get_title()
+    assert "not trained" in [t.get_text() for t in one.texts]
 
 
-def test_attention_figure_columns_layer_and_errors(recording):
+def test_attention_figure_rows_are_steps_on_one_scale_layer_and_errors(recording):
     fig = attention_figure(recording.frames, recording.cls_rows, recording.words, steps=[0, 2, 4],
                            view_boxes=recording.view_boxes)
-    assert len(fig.axes) == 4 * 3
-    assert "layer 2" in fig.get_suptitle()
-    bars = [p.get_height() for p in fig.axes[3 * 3 + 1].patches]  # word row, step 2: head-major groups
+    per_step = 2 + 2 * 4
+    assert len(fig.axes) == 3 * per_step + 1  # and one colorbar
+    assert "layer 2" in fig.get_suptitle() and NOT_TRAINED not in [t.get_text() for t in fig.texts]
+    vision = recording.cls_rows[[0, 2, 4], 1, :, 1:99]
+    clims = {im.get_clim() for ax in fig.axes for im in map_images(ax)}
+    assert clims == {(0, vision.max())}
+    bars = [p.get_height() for p in fig.axes[1 * per_step + per_step - 1].patches]  # step 2's words: head-major
     np.testing.assert_allclose(bars, recording.cls_rows[2, 1, :, WORD_START:WORD_START + 5].ravel())
-    assert len(attention_figure(recording.frames, recording.cls_rows, recording.words).axes) == 4 * 5
+    np.testing.assert_array_equal(map_images(fig.axes[2 * per_step + 5])[0].get_array(),
+                                  recording.cls_rows[4, 1, 0, 50:99].reshape(7, 7))  # step 4, head 1, color
+    assert len(attention_figure(recording.frames, recording.cls_rows, recording.words).axes) == 5 * per_step + 1
     with pytest.raises(ValueError, match="layer 3 out of range"):
         attention_figure(recording.frames, recording.cls_rows, recording.words, layer=3)
     with pytest.raises(ValueError, match="steps"):

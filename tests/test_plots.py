@@ -137,6 +137,15 @@ def test_reward_curves_missing_setting_says_no_runs(curves):
     assert reward_curves({}).axes[2].texts[0].get_text() == "no runs"
 
 
+def test_reward_curves_draw_the_random_policy_dashed_and_stamp_untrained_runs(curves):
+    fig = reward_curves(curves, chance={"scratch": 0.11, "multitask": 0.19}, stamp_text="not trained")
+    dashed = lambda ax: [line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() == "--"]
+    assert dashed(fig.axes[0]) == [0.11] and dashed(fig.axes[1]) == [0.19] and dashed(fig.axes[2]) == []
+    assert "random policy (0.11)" in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "not trained" in [t.get_text() for t in fig.texts]
+    assert not reward_curves(curves).texts  # a trained run's figure carries no stamp
+
+
 # --- reward_per_mission ------------------------------------------------------------------------
 
 @pytest.fixture
@@ -170,6 +179,14 @@ def test_reward_per_mission_phrase_order_legend_and_limits(results):
     assert ax.get_ylim() == (0.0, 1.0)
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
     assert legend == [f"{MODEL_LABELS[m]} (3 seeds)" for m in MODELS]
+
+
+def test_reward_per_mission_draws_each_phrases_random_policy_over_its_group(results):
+    chance = {p: 0.06 if p == "go to the" else 0.32 for p in VERB_PHRASES}
+    ax = reward_per_mission(results, chance=chance).axes[0]
+    dashed = [c for c in ax.collections if c.get_linestyle()[0][1] is not None]  # one hlines per phrase
+    levels = [seg[0, 1] for c in dashed for seg in c.get_segments()]
+    assert levels == [chance[p] for p in VERB_PHRASES if p != "go get a"]  # only the phrases drawn
 
 
 def test_reward_per_mission_without_results_says_no_runs():

@@ -56,3 +56,9 @@ def test_history_records_each_stretch_of_training_with_its_machine_and_command(t
     assert [(s["from_step"], s["to_step"]) for s in stretches] == [(0, 128), (128, 256)]
     assert all(s["processor"] and s["torch"] and s["device"] == "cpu" and s["wall_s"] > 0 for s in stretches)
     assert stretches[1]["command"].endswith("--steps 256")
+
+
+def test_figures_of_a_directory_without_runs_is_an_error_and_draws_nothing(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert main(["figures", "--runs", str(tmp_path / "empty"), "--out", str(tmp_path / "figs")]) == 2
+    assert "no runs under" in capsys.readouterr().err and not (tmp_path / "figs").exists()
