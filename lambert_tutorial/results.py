@@ -5,11 +5,12 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from lambert_tutorial.attention_plots import attention_figure
-from lambert_tutorial.config import from_dict, to_dict
+from lambert_tutorial.config import SETTINGS, from_dict, to_dict
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, verb_phrase
 from lambert_tutorial.evaluate import random_policy_return
 from lambert_tutorial.experiments import env_missions
@@ -71,18 +72,33 @@ def attention_figures(run: Path, out: Path, stamp_text: str | None = None) -> li
     return written
 
 
-def chance_levels(runs: list[Path]) -> tuple[dict[str, float], dict[str, float]]:
-    """The random policy's return per setting (the mean over its tasks) and per verb phrase of the multitask tasks."""
-    per_setting, per_phrase = {}, {}
-    for run in runs:
+class FigureContext(NamedTuple):
+    """What the reward figures draw besides the runs: chance levels, and a stamp for untrained runs."""
+
+    chance: dict[str, float]  # setting -> the random policy's return (the mean over its tasks)
+    phrase_chance: dict[str, float]  # verb phrase of the multitask tasks -> its task's random-policy return
+    stamp_text: str | None  # NOT_TRAINED when any run is of the quick preset
+
+
+def figure_context(runs: Path) -> FigureContext:
+    """The FigureContext of the runs under `runs` (the random returns are measured, 300 episodes a task)."""
+    found = run_dirs(runs)
+    if not found:
+        raise FileNotFoundError(f"no runs under {runs} (run directories hold config.json and log.csv)")
+    configs, quick = {}, False
+    for run in found:
         cfg = from_dict(read_config(run))
-        returns = {env_id: random_policy_return(env_id) for env_id in cfg.env_ids}
-        per_setting.setdefault(cfg.setting, float(np.mean(list(returns.values()))))
-        if cfg.setting == "multitask":
-            for env_id, level in returns.items():
-                for mission in env_missions(env_id):
-                    per_phrase.setdefault(verb_phrase(mission), level)
-    return per_setting, per_phrase
+        configs.setdefault(cfg.setting, cfg)  # one config per setting gives its tasks
+        quick |= cfg.preset == "quick"
+    chance, phrase_chance = {}, {}
+    for setting in SETTINGS:
+        if setting in configs:
+            returns = {env_id: random_policy_return(env_id) for env_id in configs[setting].env_ids}
+            chance[setting] = float(np.mean(list(returns.values())))
+            if setting == "multitask":
+                phrase_chance = {verb_phrase(m): level for env_id, level in returns.items()
+                                 for m in env_missions(env_id)}
+    return FigureContext(chance, phrase_chance, NOT_TRAINED if quick else None)
 
 
 def make_figures(runs: Path, out: Path) -> list[Path]:
@@ -91,21 +107,15 @@ def make_figures(runs: Path, out: Path) -> list[Path]:
     runs, out = Path(runs), Path(out)
     if not runs.is_dir():
         raise FileNotFoundError(f"runs directory {runs} does not exist")
-    found = run_dirs(runs)
-    if not found:
-        raise FileNotFoundError(f"no runs under {runs} (run directories hold config.json and log.csv)")
-    quick = any(read_config(run).get("preset") == "quick" for run in found)
-    stamp_text = NOT_TRAINED if quick else None
-    per_setting, per_phrase = chance_levels([next(r for r in found if r.parent.parent.name == s)
-                                             for s in {r.parent.parent.name for r in found}])
+    context = figure_context(runs)
     curves = {s: c for s, c in load_curves(runs).items() if c}
-    written = [save_figure(reward_curves(curves, chance=per_setting, stamp_text=stamp_text),
+    written = [save_figure(reward_curves(curves, chance=context.chance, stamp_text=context.stamp_text),
                            out / "reward_curves.png")]
-    written.append(save_figure(reward_per_mission(load_per_mission(runs), chance=per_phrase, stamp_text=stamp_text),
-                               out / "reward_per_mission.png"))
+    written.append(save_figure(reward_per_mission(load_per_mission(runs), chance=context.phrase_chance,
+                                                  stamp_text=context.stamp_text), out / "reward_per_mission.png"))
     lambert_runs = seed_dirs(runs, "multitask").get("lambert", [])
     if lambert_runs and any((lambert_runs[0] / name).exists() for name in (CHECKPOINT_NAME, WEIGHTS_NAME)):
-        written += attention_figures(lambert_runs[0], out, stamp_text)
+        written += attention_figures(lambert_runs[0], out, context.stamp_text)
     return written
 
 
