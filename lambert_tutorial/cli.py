@@ -10,6 +10,7 @@ from pathlib import Path
 
 import torch
 
+from lambert_tutorial import __version__
 from lambert_tutorial.agents import VARIANTS, count_parameters, make_agent
 from lambert_tutorial.bench import STAGES
 from lambert_tutorial.config import MODELS, PRESETS, SETTINGS, ModelConfig, apply_override, preset_config
@@ -74,7 +75,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg.rollout.env_processes, cfg.precision = args.env_processes, args.precision
     for assignment in args.set:
         apply_override(cfg, assignment)
-    train(cfg, args.out, command=args.command_line)
+    run = train(cfg, args.out, command=args.command_line)
+    print(f"run directory: {run}\nnext: lambert-tutorial evaluate --run {run} --episodes {EVAL_EPISODES}\n"
+          f"      lambert-tutorial figures --runs {args.out} --out {Path(args.out) / 'figures'}")
     return 0
 
 
@@ -171,18 +174,38 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="where to run (default: auto)")
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="where to run")
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults shown after each option's help (not for required ones); the description and example as written."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False, []) or action.required:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def command(commands, name: str, summary: str, example: str, func) -> argparse.ArgumentParser:
+    """A subcommand whose --help has a description, an example and the defaults."""
+    p = commands.add_parser(name, help=summary, description=summary[0].upper() + summary[1:] + ".",
+                            epilog=f"example:\n  {example}", formatter_class=HelpFormatter)
+    p.set_defaults(func=func)
+    return p
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="lambert-tutorial", description="lamBERT (Miyazawa et al., 2020) rebuilt from scratch.")
-    commands = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    parser = Parser(prog="lambert-tutorial", description="lamBERT (Miyazawa et al., 2020) rebuilt from scratch.",
+                    epilog="start with: lambert-tutorial demo; then lambert-tutorial COMMAND --help")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    commands = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
 
-    p = commands.add_parser("train", help="train one setting x model x seed (re-running resumes)")
-    p.add_argument("--setting", required=True, choices=SETTINGS)
-    p.add_argument("--model", required=True, choices=MODELS)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--preset", default="small", choices=list(PRESETS), help="quick | small | paper | starter")
+    p = command(commands, "train", "train one setting x model x seed (re-running the same command resumes)",
+                "lambert-tutorial train --setting multitask --model lambert --seed 0 --preset small --out runs", cmd_train)
+    p.add_argument("--setting", required=True, choices=SETTINGS, help="the paper's three settings (sec. 4.1.2)")
+    p.add_argument("--model", required=True, choices=MODELS, help="the paper's three models (Fig. 3)")
+    p.add_argument("--seed", type=int, default=0, help="python, numpy, torch and mask RNGs; env i gets seed + i")
+    p.add_argument("--preset", default="small", choices=list(PRESETS), help="sizes and budgets (config.py)")
     p.add_argument("--out", type=writable_dir, required=True, help="writes OUT/<setting>/<model>/seed<S>/")
     p.add_argument("--steps", type=positive_int, help="override the preset's total env steps")
     p.add_argument("--env", type=env_id, help="override the setting's tasks with this one gymnasium id")
@@ -193,72 +216,74 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="set any config field, e.g. --set ppo.lr=1e-3 --set rollout.n_envs=32 (repeatable)")
     add_common(p)
-    p.set_defaults(func=cmd_train)
 
-    p = commands.add_parser("reproduce", help="every setting x model x seed of a preset, then the figures")
-    p.add_argument("--preset", default="small", choices=list(PRESETS))
-    p.add_argument("--out", type=writable_dir, required=True)
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p = command(commands, "reproduce", "every setting x model x seed of a preset (multitask first), then the figures",
+                "lambert-tutorial reproduce --preset quick --out runs/quick", cmd_reproduce)
+    p.add_argument("--preset", default="small", choices=list(PRESETS), help="sizes and budgets (config.py)")
+    p.add_argument("--out", type=writable_dir, required=True, help="writes OUT/<setting>/<model>/seed<S>/")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds of every setting and model")
     p.add_argument("--episodes", type=positive_int,
-                   help=f"evaluation episodes per run and mission kind (default: {EVAL_EPISODES}; quick preset "
-                        f"{QUICK_EVAL_EPISODES})")
+                   help=f"evaluation episodes per run and mission kind; default {EVAL_EPISODES}, quick preset "
+                        f"{QUICK_EVAL_EPISODES}")
     p.add_argument("--jobs", type=positive_int,
-                   help="runs trained at once, the threads divided between them (default: one per core)")
+                   help="runs trained at once, the threads divided between them; default: one per core")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="set a config field of every run, as for train")
     p.add_argument("--final-weights-only", action="store_true",
                    help="replace each finished run's checkpoint.pt by weights.pt, its final weights (as results/ "
                         "ships runs; such a run can no longer be lengthened)")
     add_common(p)
-    p.set_defaults(func=cmd_reproduce)
 
-    p = commands.add_parser("evaluate", help="reward per verb phrase of a run, and under counterfactual missions, "
-                                             "to RUN/per_mission.json")
-    p.add_argument("--run", type=existing_dir, required=True, help="a run directory (holding checkpoint.pt)")
-    p.add_argument("--episodes", type=positive_int, default=300)
+    p = command(commands, "evaluate", "reward per verb phrase of a run, and under counterfactual missions "
+                "(RUN/per_mission.json)", "lambert-tutorial evaluate --run runs/multitask/lambert/seed0 --episodes 1000",
+                cmd_evaluate)
+    p.add_argument("--run", type=existing_dir, required=True, help="a run directory (holding checkpoint.pt or weights.pt)")
+    p.add_argument("--episodes", type=positive_int, default=EVAL_EPISODES, help="episodes per mission kind")
     add_common(p)
-    p.set_defaults(func=cmd_evaluate)
 
-    p = commands.add_parser("figures", help="reward_curves.png and reward_per_mission.png from runs")
+    p = command(commands, "figures", "the paper's figures (reward curves, reward per instruction, attention) from runs",
+                "lambert-tutorial figures --runs runs --out runs/figures", cmd_figures)
     p.add_argument("--runs", type=existing_dir, required=True, help="the --out of train / reproduce")
     p.add_argument("--out", type=writable_dir, required=True, help="directory for the figures")
-    p.set_defaults(func=cmd_figures)
 
-    p = commands.add_parser("summarize", help="a run's smoothed return curve and when it first reaches a level")
+    p = command(commands, "summarize", "a run's smoothed return curve and when it first reaches a level",
+                "lambert-tutorial summarize --run runs/scratch/cnn-gru/seed0 --level 0.8", cmd_summarize)
     p.add_argument("--run", type=existing_dir, required=True, help="a run directory (holding log.csv)")
-    p.add_argument("--level", type=float, default=0.8, help="return level to report (default 0.8)")
-    p.add_argument("--window", type=positive_int, default=5, help="updates averaged (default 5)")
-    p.set_defaults(func=cmd_summarize)
+    p.add_argument("--level", type=float, default=0.8, help="return level to report")
+    p.add_argument("--window", type=positive_int, default=5, help="updates averaged")
 
-    p = commands.add_parser("compare", help="a markdown table of the runs under a directory: what each changes, "
-                                            "its return under true and counterfactual missions")
+    p = command(commands, "compare", "a markdown table of the runs under a directory: what each changes, its return "
+                "under true and counterfactual missions", "lambert-tutorial compare --runs results/ablations", cmd_compare)
     p.add_argument("--runs", type=existing_dir, required=True, help="a directory holding run directories")
-    p.add_argument("--baseline", type=existing_dir, help="the run the others are compared to (default: the first)")
-    p.add_argument("--last", type=positive_int, default=3, help="updates averaged for the return (default 3)")
-    p.set_defaults(func=cmd_compare)
+    p.add_argument("--baseline", type=existing_dir, help="the run the others are compared to; default: the first")
+    p.add_argument("--last", type=positive_int, default=3, help="updates averaged for the return")
 
-    p = commands.add_parser("bench", help="throughput: update, inference, training; side by side with torch-ac")
+    p = command(commands, "bench", "throughput: update, inference, training, jobs; side by side with torch-ac",
+                "lambert-tutorial bench --preset small --updates 2 --repeats 5 --rounds 3", cmd_bench)
     p.add_argument("--out", type=Path, default=Path("bench.json"), help="where to write the figures (JSON)")
-    p.add_argument("--preset", default="small", choices=list(PRESETS), help="sizes for (a)-(c) (default: small)")
+    p.add_argument("--preset", default="small", choices=list(PRESETS), help="sizes for (a)-(c)")
     p.add_argument("--updates", type=positive_int, default=2, help="updates timed per training measurement")
     p.add_argument("--repeats", type=positive_int, default=5, help="repeats of the update/inference timings")
     p.add_argument("--rounds", type=positive_int, default=3, help="A/B rounds against torch-ac")
     p.add_argument("--only", nargs="+", choices=STAGES, default=list(STAGES), metavar="STAGE",
-                   help=f"run only these stages ({', '.join(STAGES)}; default: all); 'jobs' times 1 training run "
+                   help=f"run only these stages ({', '.join(STAGES)}); 'jobs' times 1 training run "
                         "with every thread against one run per thread at once")
     add_common(p)
-    p.set_defaults(func=cmd_bench)
 
-    p = commands.add_parser("demo", help="tokenize a real MiniGrid observation and run the three agents on it")
+    p = command(commands, "demo", "tokenize a real MiniGrid observation and run the three agents on it (seconds)",
+                "lambert-tutorial demo --env MiniGrid-GoToDoor-5x5-v0", cmd_demo)
     p.add_argument("--env", default=GOTO_OBJECT, choices=[GOTO_OBJECT, GOTO_DOOR, FETCH], help="gymnasium id")
     p.add_argument("--seed", type=int, default=0, help="environment and weight seed")
-    p.set_defaults(func=cmd_demo)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:  # no command: say what there is
+        parser.print_help()
+        return 2
     args.command_line = " ".join(["lambert-tutorial", *map(shlex.quote, argv)])  # recorded in history.json
     try:
         return args.func(args)

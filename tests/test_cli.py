@@ -177,3 +177,31 @@ def test_bad_values_give_one_line_and_exit_2_with_nothing_written(args, message,
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1, err
     assert not out.exists()
+
+
+def test_no_command_prints_the_usage_and_version_prints_the_version(capsys):
+    assert main([]) == 2
+    out = capsys.readouterr().out
+    assert out.startswith("usage: lambert-tutorial") and "train" in out and "reproduce" in out
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0 and capsys.readouterr().out.strip() == "lambert-tutorial 0.1.0"
+
+
+@pytest.mark.parametrize("command", ["train", "reproduce", "evaluate", "figures", "summarize", "compare", "bench",
+                                     "demo"])
+def test_each_command_help_has_a_description_an_example_and_the_defaults(command, capsys):
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    out = capsys.readouterr().out
+    assert f"example:\n  lambert-tutorial {command}" in out
+    assert ("(default:" in out or command == "figures") and "(default: None)" not in out  # figures: all required
+
+
+def test_train_ends_by_naming_the_run_and_the_commands_to_evaluate_and_draw_it(tmp_path, capsys):
+    args = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
+    assert main(args) == 0
+    run = tmp_path / "scratch" / "cnn-gru" / "seed0"
+    out = capsys.readouterr().out
+    assert f"run directory: {run}" in out and f"lambert-tutorial evaluate --run {run}" in out
+    assert f"lambert-tutorial figures --runs {tmp_path}" in out
