@@ -1,5 +1,9 @@
+import contextlib
 import csv
+import io
 import json
+import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -7,7 +11,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from lambert_tutorial.cli import main
+from lambert_tutorial.cli import build_parser, main
 from lambert_tutorial.config import quick
 from lambert_tutorial.experiments import train
 
@@ -205,3 +209,16 @@ def test_train_ends_by_naming_the_run_and_the_commands_to_evaluate_and_draw_it(t
     out = capsys.readouterr().out
     assert f"run directory: {run}" in out and f"lambert-tutorial evaluate --run {run}" in out
     assert f"lambert-tutorial figures --runs {tmp_path}" in out
+
+
+def test_the_console_script_prints_the_same_help_as_the_parser():
+    script = shutil.which("lambert-tutorial", path=str(Path(sys.executable).parent))
+    assert script is not None, "the console script is not installed beside this python"
+    env = {**os.environ, "COLUMNS": "100"}  # argparse wraps help to the terminal width
+    result = subprocess.run([script, "train", "--help"], capture_output=True, text=True, check=True, env=env)
+    text = io.StringIO()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("COLUMNS", "100")
+        with contextlib.redirect_stdout(text), contextlib.suppress(SystemExit):
+            build_parser().parse_args(["train", "--help"])
+    assert result.stdout == text.getvalue() and "--setting" in result.stdout
