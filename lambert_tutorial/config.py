@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import get_origin, get_type_hints
 
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT
@@ -93,8 +93,8 @@ class PPOConfig:
     gamma: float = 0.99  # not given; the usual discount, and MiniGrid's reward already decays with time
     gae_lambda: float = 0.95  # not given; the PPO paper's and rl-starter-files' value
     epochs: int = 4  # K; not given; rl-starter-files' default
-    minibatch_size: int = 576  # B; not given; 8064 / 14, a wide batch keeps the CPU's matrix units busy
-    lr: float = 3e-4  # not given; the usual Adam rate for a small transformer under PPO
+    minibatch_size: int = 144  # B; not given; 8064 / 56: 224 steps per update (docs/ablations.md: 576 stays blind)
+    lr: float = 1e-3  # not given; with B = 144 lamBERT reads GoToDoor by ~150k steps, at 3e-4 not (docs/ablations.md)
     adam_eps: float = 1e-5  # CleanRL's PPO value; a larger eps damps early Adam steps
     max_grad_norm: float = 0.5  # not given; rl-starter-files' and CleanRL's value
     grad_clip: str = "joint"  # joint: one clip over grad(L_ml + L_ppo); ppo: only grad(L_ppo) clipped, grad(L_ml) added
@@ -143,8 +143,6 @@ def _experiment(setting: str, model: str, seed: int, preset: str, **parts) -> Ex
     """An ExperimentConfig with the model named and the given parts replaced."""
     cfg = ExperimentConfig(setting=setting, seed=seed, preset=preset, model=ModelConfig(name=model), **parts)
     cfg.envs.of(setting)  # validates the setting
-    if model == "cnn-gru":  # the paper fixes only lamBERT's hyperparameters; the baseline keeps its own rate
-        cfg.ppo = replace(cfg.ppo, lr=1e-3)  # rl-starter-files' rate for this network
     return cfg
 
 
@@ -183,10 +181,10 @@ def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> 
 
 
 PRESETS = {"quick": quick, "small": small, "paper": paper, "starter": starter}
-# Steps per run of the small preset, sized from measured CPU throughput (`lambert-tutorial bench`, README
-# "Presets"): lamBERT trains at ~83 env steps/s on 2 cores, ~1.6 min per 8064-step update, so 125 updates per
-# model and seed; the whole `reproduce --preset small` (3 settings x 3 models x 3 seeds) takes about 20 hours.
-SMALL_STEPS = {"scratch": 403_200, "multitask": 403_200, "transfer": 201_600}
+# Steps per run of the small preset, sized from measured CPU throughput (README "Presets"): lamBERT trains at ~85
+# env steps/s in each of two one-thread jobs on 2 cores (AMD EPYC), so 175 updates per model and seed take ~4.6 h
+# and the whole `reproduce --preset small --jobs 2` (3 settings x 3 models x 3 seeds) about 14 hours.
+SMALL_STEPS = {"scratch": 403_200, "multitask": 806_400, "transfer": 201_600}  # multitask: the paper's 600-800k
 PAPER_STEPS = 4_032_000  # not given in the paper; 500 updates of 8064 steps
 
 
