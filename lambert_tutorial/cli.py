@@ -103,6 +103,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         for name, stats in result[level].items():
             print(f"{name!r:>20}: {stats['mean']:6.3f}  {stats['counterfactual']:14.3f}  {stats['gap']:+.3f}"
                   f"   over {stats['episodes']} episodes")
+    word = result["color_word"]
+    layers = ", ".join(f"{w:.2f}" for w in word["cls_attention_by_layer"]) or "-"
+    print(f"the color word: swapped for another, pi(.|o) changes by {word['policy_tv']:.3f} (total variation); "
+          f"[CLS] attention on it per layer: {layers}")
     print(f"wrote {args.run / 'per_mission.json'}")
     return 0
 

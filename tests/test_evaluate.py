@@ -10,7 +10,7 @@ from torch import nn
 from lambert_tutorial.agents import AgentOutput, make_agent
 from lambert_tutorial.config import quick
 from lambert_tutorial.envs import GOTO_DOOR, N_ACTIONS
-from lambert_tutorial.evaluate import play_episodes, reading_probe, summarize
+from lambert_tutorial.evaluate import color_word_sensitivity, play_episodes, reading_probe, summarize
 from lambert_tutorial.tokenizer import Tokenizer
 
 LEFT, RIGHT, FORWARD, DONE = 0, 1, 2, 6
@@ -89,3 +89,13 @@ def test_the_reading_probe_leaves_the_training_rng_untouched_and_repeats_itself(
     torch.testing.assert_close(torch.rand(3), expected)
     assert first == reading_probe(door_cfg, agent, tokenizer, 8, torch.device("cpu"))
     assert set(first) == {"eval_return/GoToDoor-5x5", "cf_return/GoToDoor-5x5"}
+
+
+def test_swapping_the_color_word_moves_a_reading_policy_and_not_a_blind_one(door_cfg):
+    tokenizer = Tokenizer()
+    reads = color_word_sensitivity(ScriptedDoorAgent(tokenizer, follow=True), tokenizer, door_cfg.env_ids, 160)
+    blind = color_word_sensitivity(ScriptedDoorAgent(tokenizer, follow=False), tokenizer, door_cfg.env_ids, 160)
+    assert reads["policy_tv"] > 0.3 and blind["policy_tv"] == 0.0
+    assert reads["observations"] == 160 and reads["cls_attention_by_layer"] == []  # no attention to report
+    bert = color_word_sensitivity(make_agent(door_cfg.model, tokenizer), tokenizer, door_cfg.env_ids, 160)
+    assert len(bert["cls_attention_by_layer"]) == 3 and all(0 < w < 1 for w in bert["cls_attention_by_layer"])
