@@ -47,7 +47,8 @@ class RunLog:
     """Append-only CSV log of training updates that survives kills and resumes."""
 
     def __init__(self, path: Path, columns: Sequence[str]) -> None:
-        """Open (or create) the log at `path`; an existing file must have exactly `columns`."""
+        """Open (or create) the log at `path`. An existing file must have `columns` or fewer: a log written before
+        a column was added gains it (empty in the old rows); one with a column this run does not log is refused."""
         self.path = Path(path)
         self.columns = list(columns)
         if "update" not in self.columns:
@@ -58,11 +59,13 @@ class RunLog:
         header = self._read_header()
         if header is None:
             self._write_rows([])
-        elif header != self.columns:
+        elif not set(header) <= set(self.columns):
             raise ValueError(
                 f"{self.path} has header {header} but this run logs {self.columns}; "
                 "use a new run directory or the matching columns"
             )
+        elif header != self.columns:  # an older log: rewrite it with the new columns, old rows kept
+            self._write_rows(self.rows())
 
     def _read_header(self) -> list[str] | None:
         """Header of the existing file, or None when the file is missing or empty."""

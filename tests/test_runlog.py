@@ -89,6 +89,16 @@ def test_mismatched_header_refused_naming_both(tmp_path):
     assert "note" in str(err.value) and "loss" in str(err.value)
 
 
+def test_a_log_written_before_a_column_was_added_gains_it_keeping_its_rows(tmp_path):
+    path = tmp_path / "log.csv"
+    old = RunLog(path, ["update", "loss"])
+    old.append({"update": 1, "loss": 0.5})
+    new = RunLog(path, ["update", "loss", "grad_norm"])  # a newer version resumes the run
+    new.append({"update": 2, "loss": 0.4, "grad_norm": 1.5})
+    assert new.rows() == [{"update": "1", "loss": "0.5", "grad_norm": ""},
+                          {"update": "2", "loss": "0.4", "grad_norm": "1.5"}]
+
+
 def test_checkpoint_round_trip(tmp_path):
     state = {
         "model": {"w": torch.randn(3, 4), "b": torch.zeros(4)},
