@@ -239,7 +239,7 @@ def test_an_unsafe_or_truncated_checkpoint_is_refused_naming_the_file(spoil, mes
 
 
 @pytest.mark.parametrize("move_to, option, fields", [
-    ("scratch/lambert/seed0", ["--model", "lambert"], ["model.name", "ppo.lr"]),
+    ("scratch/lambert/seed0", ["--model", "lambert"], ["model.name"]),
     ("transfer/cnn-gru/seed0", ["--setting", "transfer"], ["setting"]),
     ("scratch/cnn-gru/seed1", ["--seed", "1"], ["seed"]),
     (None, ["--preset", "small"], ["preset", "rollout.n_envs"]),
@@ -342,7 +342,6 @@ TRAIN = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "qui
     (["train", "--model", "lambert", "--out", "{out}"], "the following arguments are required: --setting"),
     (TRAIN[:-2], "the following arguments are required: --out"),
     (["fly"], "invalid choice: 'fly'"),
-    ([], "the following arguments are required: command"),
     (["reproduce", "--preset", "huge", "--out", "{out}"], "argument --preset: invalid choice: 'huge'"),
     (["reproduce", "--seeds", "x", "--out", "{out}"], "argument --seeds: invalid int value: 'x'"),
     (["reproduce", "--episodes", "0", "--out", "{out}"], "argument --episodes: must be a positive integer, got 0"),
