@@ -181,9 +181,9 @@ def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> 
 
 
 PRESETS = {"quick": quick, "small": small, "paper": paper, "starter": starter}
-# Steps per run of the small preset, sized from measured CPU throughput (README "Presets"): lamBERT trains at ~85
-# env steps/s in each of two one-thread jobs on 2 cores (AMD EPYC), so 175 updates per model and seed take ~4.6 h
-# and the whole `reproduce --preset small --jobs 2` (3 settings x 3 models x 3 seeds) about 14 hours.
+# Steps per run of the small preset, sized from measured CPU throughput (README "Presets"): lamBERT (B = 144) trains
+# at ~105 env steps/s in each of two one-thread jobs on 2 cores (AMD EPYC), so 175 updates per model and seed take
+# ~3.7 h and the whole `reproduce --preset small --jobs 2` (3 settings x 3 models x 3 seeds) about 12 hours.
 SMALL_STEPS = {"scratch": 403_200, "multitask": 806_400, "transfer": 201_600}  # multitask: the paper's 600-800k
 PAPER_STEPS = 4_032_000  # not given in the paper; 500 updates of 8064 steps
 
