@@ -48,7 +48,7 @@ def head_colors(heads: Sequence[int]) -> np.ndarray:
     return colormaps["tab10"](np.asarray(heads) % 10)
 
 
-def _frame_panel(ax: Axes, frame: np.ndarray, view_box: Sequence[int] | None, title: str) -> None:
+def frame_panel(ax: Axes, frame: np.ndarray, view_box: Sequence[int] | None, title: str) -> None:
     """MiniGrid's rgb frame with the agent's view outlined (pixel box x0, y0, x1, y1)."""
     ax.imshow(frame)
     if view_box is not None:
@@ -58,7 +58,7 @@ def _frame_panel(ax: Axes, frame: np.ndarray, view_box: Sequence[int] | None, ti
     ax.set_axis_off()
 
 
-def _map_panel(ax: Axes, weights: np.ndarray, vmax: float, title: str, title_color, view: np.ndarray | None):
+def map_panel(ax: Axes, weights: np.ndarray, vmax: float, title: str, title_color, view: np.ndarray | None):
     """One head's 7x7 map of one channel on the figure's scale, the agent's cell marked; over its view if given."""
     if view is not None:
         ax.imshow(view, extent=CELL_EXTENT)
@@ -85,12 +85,12 @@ def _word_panel(ax: Axes, weights: np.ndarray, words: Sequence[str], heads: Sequ
 def _step_row(axes: Sequence[Axes], frame: np.ndarray, view_box, att: ClsAttention, words: Sequence[str],
               heads: Sequence[int], vmax: float, view: np.ndarray | None, title: str):
     """One step on 2 + 2 x heads axes: frame, each head's type map, each head's color map, word bars."""
-    _frame_panel(axes[0], frame, view_box, title)
+    frame_panel(axes[0], frame, view_box, title)
     colors = head_colors(heads)
     n = len(heads)
     for k, head in enumerate(heads):
-        image = _map_panel(axes[1 + k], att.type[k], vmax, f"head {head + 1}: type", colors[k], view)
-        _map_panel(axes[1 + n + k], att.color[k], vmax, f"head {head + 1}: color", colors[k], view)
+        image = map_panel(axes[1 + k], att.type[k], vmax, f"head {head + 1}: type", colors[k], view)
+        map_panel(axes[1 + n + k], att.color[k], vmax, f"head {head + 1}: color", colors[k], view)
     _word_panel(axes[-1], att.words, words, heads)
     return image
 

@@ -13,7 +13,9 @@ import minigrid  # noqa: F401  (importing registers the MiniGrid-* ids with gymn
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
+from minigrid.core.actions import Actions
 from minigrid.core.constants import COLOR_NAMES
+from minigrid.envs import FetchEnv, GoToDoorEnv, GoToObjectEnv
 
 # Every verb phrase the three tasks use (GoToObject, GoToDoor: "go to the"; Fetch: the other five).
 VERB_PHRASES = ("go to the", "get a", "go get a", "fetch a", "go fetch a", "you must fetch a")
@@ -21,7 +23,8 @@ OBJECT_WORDS = ("key", "ball", "box", "door")
 # One mission vocabulary for all tasks, fixed from the start so transfer never meets an unknown word.
 MISSION_WORDS = tuple(dict.fromkeys(" ".join(VERB_PHRASES).split())) + tuple(COLOR_NAMES) + OBJECT_WORDS
 MAX_MISSION_WORDS = max(len(p.split()) for p in VERB_PHRASES) + 2  # verb phrase + color + object
-N_ACTIONS = 7  # MiniGrid: left, right, forward, pickup, drop, toggle, done
+ACTION_NAMES = tuple(a.name for a in Actions)  # MiniGrid's order: left, right, forward, pickup, drop, toggle, done
+N_ACTIONS = len(ACTION_NAMES)
 VIEW_SIZE = 7
 
 GOTO_OBJECT = "MiniGrid-GoToObject-6x6-N2-v0"
@@ -70,35 +73,76 @@ class ImageAndMission(gym.ObservationWrapper):
         return {"image": observation["image"], "mission": observation["mission"]}
 
 
+def scene_things(env: gym.Env) -> list[tuple[str, str, tuple[int, int]]]:
+    """(color, type, (x, y)) of every door and object on the grid, in grid order."""
+    grid = env.unwrapped.grid
+    return [(o.color, o.type, (i % grid.width, i // grid.width)) for i, o in enumerate(grid.grid)
+            if o is not None and o.type in OBJECT_WORDS]
+
+
+def set_target(env: gym.Env, mission: str) -> bool:
+    """Make the env reward `mission` ('<verb phrase> <color> <object>'): its target becomes the scene's thing of
+    that color and type. False, the env unchanged, where the scene holds no such thing or its task has no such
+    mission (GoToDoor and GoToObject say "go to the", Fetch the other phrases)."""
+    base = env.unwrapped
+    try:
+        phrase = verb_phrase(mission)
+    except ValueError:
+        return False
+    color, kind = mission.split()[-2:]
+    where = [pos for c, t, pos in scene_things(env) if (c, t) == (color, kind)]
+    fetch = isinstance(base, FetchEnv)
+    task_says_it = (phrase == "go to the") != fetch  # Fetch's missions never say "go to the", the others' always
+    if not where or not task_says_it or not isinstance(base, (FetchEnv, GoToDoorEnv, GoToObjectEnv)):
+        return False
+    if fetch:  # Fetch rewards picking up any object of the target's color and type
+        base.targetColor, base.targetType = color, kind
+    else:  # GoToDoor and GoToObject reward "done" beside target_pos; their doors and objects are all distinct
+        base.target_pos, base.target_color = where[0], color
+        if isinstance(base, GoToObjectEnv):
+            base.targetType = kind
+    base.mission = mission
+    return True
+
+
 class CounterfactualMission(gym.Wrapper):
-    """The agent is told to go to another door or object of the same scene; the reward still follows the true one.
+    """The agent is told another mission than its scene's; by default the reward still follows the true one.
 
     Every mission ends in '<color> <object>'. At each reset the wrapper picks, with its own RNG seeded by the reset
     seed, an object or door of the scene whose (color, type) differs from the target's, and rewrites the mission's
     last two words to name it. An agent that ignores the instruction earns the same as under the true mission; one
     that reads it goes to the wrong place. A scene whose every object looks like the target keeps its mission.
+
+    `reset(options={"mission": m})` tells `m` instead, as a reader would type it: the reward then follows `m` where
+    the scene holds its target (set_target), and is 0 where it does not (`rewarded` False), since the env would
+    pay for a target the agent was not told of.
     """
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
         self.rng = np.random.default_rng(0)
         self.mission = ""
+        self.rewarded = True  # False: a told mission the scene cannot reward; every reward is 0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        options = dict(options or {})
+        told = options.pop("mission", None)
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         obs, info = self.env.reset(seed=seed, options=options)
+        if told is not None:
+            self.mission, self.rewarded = told, set_target(self.env, told)
+            return {**obs, "mission": self.mission}, info
         phrase, color, kind = obs["mission"].rsplit(" ", 2)
-        others = sorted({(o.color, o.type) for o in self.env.unwrapped.grid.grid
-                         if o is not None and o.type in OBJECT_WORDS} - {(color, kind)})
+        others = sorted({(c, t) for c, t, _ in scene_things(self.env)} - {(color, kind)})
         if others:
             color, kind = others[self.rng.integers(len(others))]
-        self.mission = f"{phrase} {color} {kind}"
+        self.mission, self.rewarded = f"{phrase} {color} {kind}", True
         return {**obs, "mission": self.mission}, info
 
     def step(self, action):
-        obs, *rest = self.env.step(action)
-        return {**obs, "mission": self.mission}, *rest
+        obs, reward, *rest = self.env.step(action)
+        return {**obs, "mission": self.mission}, reward if self.rewarded else 0.0, *rest
 
 
 def make_env(env_id: str, render_mode: str | None = None, counterfactual: bool = False) -> gym.Env:

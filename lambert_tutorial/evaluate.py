@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from minigrid.core.constants import COLOR_NAMES
 
 from lambert_tutorial.agents import make_agent
 from lambert_tutorial.config import ExperimentConfig, from_dict
 from lambert_tutorial.envs import N_ACTIONS, Episode, EpisodeTracker, make_vector_env, task_name, verb_phrase
+from lambert_tutorial.grounding import color_word_sensitivity
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlog import load_final, read_config, write_json
 from lambert_tutorial.runtime import resolve_device, seed_everything
@@ -109,33 +109,6 @@ def evaluate(run: Path, episodes: int, device: str = "auto") -> dict:
                                 "the reward still by the true target")
     write_json(run / "per_mission.json", result)
     return result
-
-
-def color_word_sensitivity(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], n_obs: int = 320,
-                           seed: int = 1) -> dict:
-    """How much the policy depends on the mission's color word: swap it for another color on observations of a
-    random walk and measure the change of pi(.|o) (mean total variation; 0 for an agent blind to it), and, for a
-    BERT, the [CLS] attention each layer gives the word (mean over heads)."""
-    envs = make_vector_env(env_ids, 8 * len(env_ids))
-    rng, obs, images, missions = np.random.default_rng(seed), envs.reset(seed), [], []
-    while len(missions) < n_obs:
-        images.append(obs["image"])
-        missions += obs["mission"]
-        obs = envs.step(rng.integers(0, N_ACTIONS, envs.num_envs)).obs
-    envs.close()
-    tokens = tokenizer.encode(np.concatenate(images)[:n_obs], missions[:n_obs])
-    at = torch.tensor([tokenizer.language_start + len(m.split()) - 2 for m in missions[:n_obs]])  # '<color> <object>'
-    original = torch.tensor([COLOR_NAMES.index(m.split()[-2]) for m in missions[:n_obs]])
-    another = (original + torch.from_numpy(rng.integers(1, len(COLOR_NAMES), n_obs))) % len(COLOR_NAMES)
-    swapped = tokens.input_ids.clone()
-    swapped[torch.arange(n_obs), at] = torch.tensor([tokenizer.token_to_id[c] for c in COLOR_NAMES])[another]
-    device = next(agent.parameters(), torch.empty(0)).device  # (a scripted agent has no parameters)
-    with torch.no_grad():
-        out = agent(tokens.to(device), need_weights=True)
-        other = agent(tokenizer.from_ids(swapped).to(device))
-    tv = 0.5 * (out.logits.softmax(-1) - other.logits.softmax(-1)).abs().sum(-1).mean()
-    attention = [float(a[torch.arange(n_obs), :, 0, at.to(device)].mean()) for a in out.attentions or []]
-    return {"policy_tv": float(tv), "cls_attention_by_layer": attention, "observations": n_obs}
 
 
 def reading_probe(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: int, device) -> dict[str, float]:

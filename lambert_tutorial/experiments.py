@@ -26,10 +26,11 @@ from lambert_tutorial.runlog import (
     write_config, write_json,
 )
 from lambert_tutorial.runtime import machine, resolve_device, resolve_precision, seed_everything, use_env_processes
+from lambert_tutorial.tensorboard_log import TensorBoardLog, require_tensorboard
 from lambert_tutorial.tokenizer import Tokenizer
 
-BASE_COLUMNS = ("update", "step", "return_mean", "episodes", "fps", "wall_s", "rollout_s", "update_s", "loss_ppo",
-                "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac")
+BASE_COLUMNS = ("update", "step", "return_mean", "return_std", "episodes", "fps", "wall_s", "rollout_s", "update_s",
+                "loss_ppo", "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac", "grad_norm")
 
 
 def run_dir(out: Path, setting: str, model: str, seed: int) -> Path:
@@ -44,8 +45,11 @@ def log_columns(cfg: ExperimentConfig) -> list[str]:
 
 
 def episode_stats(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict[str, float]:
-    """Mean return of the update's finished episodes per task, and overall the mean of the task means."""
+    """Mean return of the update's finished episodes per task, and overall the mean of the task means; the std of
+    the returns over every episode."""
     row: dict[str, float] = {"episodes": len(episodes)}
+    if episodes:
+        row["return_std"] = float(np.std([e.ret for e in episodes]))
     task_means = []
     for task, env_id in enumerate(env_ids):
         returns = [e.ret for e in episodes if e.task == task]
@@ -144,7 +148,7 @@ def run_state(update: PPOUpdate, collector: RolloutCollector) -> dict:
     """What a resumed run needs to continue bit for bit: weights, Adam, every RNG, the envs mid-episode."""
     return {"agent": update.agent.state_dict(), "optimizer": update.optimizer.state_dict(),
             "rng": capture_rng(), "mask_rng": update.generator.get_state(), "collector": collector.state(),
-            "threads": torch.get_num_threads()}
+            "threads": torch.get_num_threads(), "torch": str(torch.__version__)}  # str: loads under weights_only
 
 
 def restore_run_state(state: dict, update: PPOUpdate, collector: RolloutCollector) -> None:
@@ -154,22 +158,34 @@ def restore_run_state(state: dict, update: PPOUpdate, collector: RolloutCollecto
     restore_rng(state["rng"])
     update.generator.set_state(state["mask_rng"])
     collector.restore(state["collector"])
-    saved, now = state.get("threads"), torch.get_num_threads()
-    if saved is not None and saved != now:  # float sums split across threads differently
-        print(f"note: this run was trained with {saved} torch threads and resumes with {now}; it continues "
-              f"correctly but not bit-identically (set OMP_NUM_THREADS={saved} for that)", file=sys.stderr)
+    note_what_differs(state)
+
+
+def note_what_differs(state: dict) -> None:
+    """Say so when a resume cannot be bit-identical: another thread count or torch version than the checkpoint's."""
+    checks = (("threads", torch.get_num_threads(), "{} torch threads", "set OMP_NUM_THREADS={}"),  # sums split
+              ("torch", str(torch.__version__), "torch {}", "resume with torch {}"))  # kernels, RNG streams
+    for key, now, what, remedy in checks:
+        saved = state.get(key)  # absent in checkpoints of older versions
+        if saved is not None and saved != now:
+            print(f"note: this run was trained with {what.format(saved)} and resumes with {what.format(now)}; it "
+                  f"continues correctly but not bit-identically ({remedy.format(saved)} for that)", file=sys.stderr)
 
 
 def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
-          on_update: Callable[[dict], None] | None = None, command: str | None = None) -> Path:
+          on_update: Callable[[dict], None] | None = None, command: str | None = None,
+          tensorboard: bool = False) -> Path:
     """Train one run to `cfg.total_steps`, resuming from its checkpoint; returns the run directory.
 
     `command`: what started it, for history.json (default: this function with the run's setting, model, seed).
+    `tensorboard`: also write log.csv's scalars to RUN/tensorboard/ (needs the tensorboard package).
     """
     run = run_dir(out, cfg.setting, cfg.model.name, cfg.seed)
     ckpt_path = run / CHECKPOINT_NAME
     tokenizer = Tokenizer()
     check_config(cfg, tokenizer)  # bad values are refused before anything is written
+    if tensorboard:
+        require_tensorboard()
     device = resolve_device(cfg.device)
     generator = seed_everything(cfg.seed)
     prepare(cfg, out, run)
@@ -204,6 +220,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
             collector.reset(cfg.seed)
             n_updates, wall_s = 0, 0.0
         log.truncate(n_updates)  # rows logged after the last checkpoint (or before the first) are redone
+        board = TensorBoardLog(run, resumed_at=n_updates * cfg.steps_per_update) if tensorboard else None
         write_config(run, to_dict(cfg))  # a resumed run records its new total_steps or device
         command = command or (f"lambert_tutorial.experiments.train({cfg.setting}, {cfg.model.name}, seed {cfg.seed}, "
                               f"preset {cfg.preset}, out {out})")
@@ -233,6 +250,8 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
                 if cfg.probe.every and cfg.probe.episodes and n_updates % cfg.probe.every == 0:
                     row.update(reading_probe(cfg, agent, tokenizer, cfg.probe.episodes, device))
                 log.append(row)
+                if board is not None:
+                    board.write(row)
                 save_checkpoint(ckpt_path, {**run_state(update, collector), "update": n_updates, "step": row["step"],
                                             "complete": n_updates >= total_updates, "wall_s": wall_s})
                 history.update(row["step"], elapsed)
@@ -243,5 +262,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         finally:
             bar.close()
             envs.close()
+            if board is not None:
+                board.close()
     return run
 

@@ -8,12 +8,15 @@ import math
 import os
 import shutil
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from lambert_tutorial.config import MODELS, preset_config
+from lambert_tutorial.envs import task_name
 from lambert_tutorial.experiments import run_dir, train
 from lambert_tutorial.plots import MODEL_COLORS, MODEL_LABELS
+from lambert_tutorial.runlog import load_final
 
 REPO = Path(__file__).resolve().parents[1]  # the repository root of a source checkout
 SHIPPED = REPO / "results" / "small"  # the runs this project trained and ships
@@ -38,12 +41,18 @@ class Parameters:
         return f"{verb}: preset {self.preset!r}, seeds {self.seeds}, runs under {self.runs}"
 
 
+def _temporary_directory(prefix: str) -> Path:
+    """A fresh directory, removed when the kernel exits."""
+    runs = Path(tempfile.mkdtemp(prefix=prefix))
+    atexit.register(shutil.rmtree, runs, ignore_errors=True)
+    return runs
+
+
 def parameters(train_yourself: bool = False) -> Parameters:
     """Quick mode (LAMBERT_QUICK=1): a fresh temporary directory, never results/ or runs/. Otherwise the shipped
     results/small, read only, or with `train_yourself` the small preset trained under runs/small."""
     if os.environ.get("LAMBERT_QUICK", "0") == "1":
-        runs = Path(tempfile.mkdtemp(prefix="lambert-quick-"))
-        atexit.register(shutil.rmtree, runs, ignore_errors=True)
+        runs = _temporary_directory("lambert-quick-")
         return Parameters(quick=True, trains=True, preset="quick", seeds=[0], runs=runs)
     if train_yourself:
         return Parameters(quick=False, trains=True, preset="small", seeds=[0, 1, 2], runs=OWN_RUNS)
@@ -53,15 +62,32 @@ def parameters(train_yourself: bool = False) -> Parameters:
     return Parameters(quick=False, trains=False, preset="small", seeds=[0, 1, 2], runs=SHIPPED)
 
 
-def train_live(params: Parameters, setting: str, models=MODELS):
-    """Train (or resume, or skip if finished) each run, redrawing one return curve per run after every update."""
+def always_trains(params: Parameters, preset: str) -> Parameters:
+    """For a run small enough to train in every mode: `preset` (the quick preset in quick mode), seed 0, in a fresh
+    temporary directory, never results/ or runs/."""
+    return Parameters(quick=params.quick, trains=True, preset="quick" if params.quick else preset, seeds=[0],
+                      runs=_temporary_directory("lambert-live-"))
+
+
+def train_live(params: Parameters, setting: str, models=MODELS, env: str | None = None, steps: int | None = None,
+               target: float | None = None):
+    """Train (or resume, or skip if finished) each run, redrawing one return curve per run after every update.
+
+    `env` and `steps` replace the setting's tasks and the preset's env steps (as `train --env` and `--steps` do);
+    `target` draws a return level to reach, dashed. The final title gives the wall time of the whole call.
+    """
     from IPython.display import display
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(7, 3.2))
+    fig = Figure(figsize=(7, 3.2), layout="constrained")
     ax = fig.add_subplot()
-    ax.set(xlabel="env steps", ylabel="mean return", ylim=(0, 1), title=f"{setting}: live")
-    handle = display(fig, display_id=True)
+    title = f"{setting}, {task_name(env)}" if env else setting
+    ax.set(xlabel="env steps", ylabel="mean return", ylim=(0, 1), title=f"{title}: live")
+    if target is not None:
+        ax.axhline(target, color="0.4", linestyle="--", linewidth=1, label=f"target {target:g}")
+    handle = display(fig, display_id=True)  # None outside IPython: a script just trains
+    show = handle.update if handle is not None else lambda fig: None
+    start = time.perf_counter()
     for model in models:
         for seed in params.seeds:
             line, = ax.plot([], [], color=MODEL_COLORS[model], label=f"{MODEL_LABELS[model]}, seed {seed}")
@@ -74,11 +100,17 @@ def train_live(params: Parameters, setting: str, models=MODELS):
                     line.set_data(xs, ys)
                     ax.relim()
                     ax.autoscale_view(scalex=True, scaley=False)
-                    handle.update(fig)
+                    show(fig)
 
-            train(preset_config(params.preset, setting, model, seed), params.runs, progress=False, on_update=redraw)
+            cfg = preset_config(params.preset, setting, model, seed)
+            if env is not None:
+                setattr(cfg.envs, setting, (env,))
+            if steps is not None:
+                cfg.total_steps = steps
+            train(cfg, params.runs, progress=False, on_update=redraw)
+    ax.set_title(f"{title}: done in {time.perf_counter() - start:.0f} s")
     ax.legend(fontsize=7)
-    handle.update(fig)
+    show(fig)
     return fig
 
 
@@ -93,3 +125,12 @@ def runs_are_complete(params: Parameters, setting: str, models=MODELS) -> bool:
             assert [int(r["update"]) for r in rows] == list(range(1, updates + 1)), (model, seed)
             assert all(0.0 <= float(r["return_mean"]) <= 1.0 for r in rows if r["return_mean"])
     return True
+
+
+def finished_run(runs: Path, setting: str, model: str, seed: int = 0) -> Path | None:
+    """The run's directory if it has trained to its end (as its checkpoint or shipped weights record), else None."""
+    run = run_dir(runs, setting, model, seed)
+    try:
+        return run if load_final(run)["complete"] else None
+    except FileNotFoundError:
+        return None

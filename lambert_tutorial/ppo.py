@@ -109,8 +109,9 @@ class PPOUpdate:
         terms["loss_mask"] = mask_loss(mlm_logits.float(), mb["labels"].gather(1, positions)[valid])  # candidates
         return terms["loss_mask"] + loss_ppo, terms  # eq. 4: L = L_ml + L_ppo
 
-    def step(self, loss: torch.Tensor, terms: dict[str, torch.Tensor]) -> None:
-        """One Adam step on the minibatch's loss: warmed-up lr, gradient clipped jointly or on L_ppo alone."""
+    def step(self, loss: torch.Tensor, terms: dict[str, torch.Tensor]) -> float:
+        """One Adam step on the minibatch's loss: warmed-up lr, gradient clipped jointly or on L_ppo alone.
+        Returns the norm of the clipped gradient before clipping (of L's, or of L_ppo's alone)."""
         step = max((float(s["step"]) for s in self.optimizer.state.values()), default=0.0)  # Adam's, restored on resume
         warmup = self.cfg.warmup_steps
         for group in self.optimizer.param_groups:
@@ -118,15 +119,17 @@ class PPOUpdate:
         self.optimizer.zero_grad(set_to_none=True)
         if self.cfg.grad_clip == "ppo" and "loss_mask" in terms:
             terms["loss_ppo"].backward(retain_graph=True)
-            nn.utils.clip_grad_norm_(self.agent.parameters(), self.cfg.max_grad_norm)
+            grad_norm = nn.utils.clip_grad_norm_(self.agent.parameters(), self.cfg.max_grad_norm)
             terms["loss_mask"].backward()  # accumulates onto the clipped PPO gradient
         else:
             loss.backward()
-            nn.utils.clip_grad_norm_(self.agent.parameters(), self.cfg.max_grad_norm)
+            grad_norm = nn.utils.clip_grad_norm_(self.agent.parameters(), self.cfg.max_grad_norm)
         self.optimizer.step()
+        return grad_norm.item()
 
     def __call__(self, rollout: Rollout, device: torch.device) -> dict[str, float]:
-        """Optimise L for K epochs over minibatches of B; the mean of each term (FloatingPointError if not finite)."""
+        """Optimise L for K epochs over minibatches of B; the mean of each term and of the gradient norm before
+        clipping (FloatingPointError if a term is not finite)."""
         samples = {k: v.to(device) for k, v in self.samples(rollout).items()}
         n = len(samples["actions"])
         totals: dict[str, float] = {}
@@ -140,7 +143,7 @@ class PPOUpdate:
                 for k, v in values.items():  # before the step, so that a NaN never reaches the weights
                     if not math.isfinite(v):
                         raise FloatingPointError(f"{k} is {v}")
-                self.step(loss, terms)
+                values["grad_norm"] = self.step(loss, terms)
                 for k, v in values.items():
                     totals[k] = totals.get(k, 0.0) + v
                 n_steps += 1

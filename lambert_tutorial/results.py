@@ -14,7 +14,7 @@ from lambert_tutorial.config import SETTINGS, from_dict, to_dict
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, verb_phrase
 from lambert_tutorial.evaluate import random_policy_return
 from lambert_tutorial.experiments import env_missions
-from lambert_tutorial.explorer import load_agent, record_episode
+from lambert_tutorial.recording import load_model, record_episode
 from lambert_tutorial.plots import NOT_TRAINED, reward_curves, reward_per_mission, save_figure
 from lambert_tutorial.runlog import CHECKPOINT_NAME, WEIGHTS_NAME, config_differences, flatten_config, read_config
 
@@ -62,7 +62,7 @@ ATTENTION_CASES = {"attention_gotodoor.png": (GOTO_DOOR, "go to the green door")
 
 def attention_figures(run: Path, out: Path, stamp_text: str | None = None) -> list[Path]:
     """Layer-2 [CLS] attention along one episode of each multitask task, with the run's final lamBERT."""
-    agent, tokenizer = load_agent(run)
+    agent, tokenizer = load_model(run)
     written = []
     for name, (env_id, mission) in ATTENTION_CASES.items():
         rec = record_episode(agent, tokenizer, env_id, seed=0, mission=mission, max_steps=ATTENTION_STEPS)

@@ -1,16 +1,19 @@
-"""A run directory's lock: one `train` at a time per run; the lock of a process that died is taken over."""
+"""A run directory's lock: one `train` per run at a time, an OS file lock (filelock) freed when its train dies."""
 
 from __future__ import annotations
 
 import json
 import os
 import socket
-import sys
 from pathlib import Path
 
-from lambert_tutorial.runlog import TEMP_SUFFIX
+from filelock import FileLock, Timeout
 
-LOCK_NAME = "lock"
+from lambert_tutorial.runlog import TEMP_SUFFIX, atomic_write
+
+LOCK_NAME = "train.lock"  # stays on release: unlinking a lock file can let two trains lock two different files
+HOLDER_NAME = "train.pid"  # pid and host of the train holding the lock (the OS lock cannot name its holder)
+LEGACY_LOCK_NAME = "lock"  # the pid file that was the lock before filelock, left by a train of an older version
 
 
 class RunError(RuntimeError):
@@ -36,53 +39,56 @@ def remove_orphan_temps(directory: Path) -> None:
             tmp.unlink(missing_ok=True)
 
 
+def read_holder(path: Path) -> tuple[int, str] | None:
+    """The (pid, host) a holder file names, or None when it is missing or unreadable."""
+    try:
+        holder = json.loads(path.read_text(encoding="utf-8"))
+        return int(holder["pid"]), str(holder["host"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def describe(holder: tuple[int, str] | None) -> str:
+    """'process PID' (with its host if another), or an honest 'another process' when the holder is unknown."""
+    if holder is None:
+        return "another process"
+    pid, host = holder
+    return f"process {pid}" + ("" if host == socket.gethostname() else f" on host {host}")
+
+
+def refuse_live_legacy_lock(run: Path) -> None:
+    """RunError if an older version's train still holds this run; any other old lock file is ignored, left as is."""
+    holder = read_holder(run / LEGACY_LOCK_NAME)
+    if holder is not None and holder[1] == socket.gethostname() and pid_alive(holder[0]):
+        raise RunError(f"{run} is in use by {describe(holder)} (lock file {run / LEGACY_LOCK_NAME}); wait for it "
+                       "to finish, or delete the lock file if that process is not a train")
+
+
 class RunLock:
-    """`with RunLock(run):` holds `run/lock` (pid and host) while a train writes there; removed on exit."""
+    """`with RunLock(run):` holds the OS lock `run/train.lock` while a train writes there, `run/train.pid` naming
+    the holder; a second train is refused at once. The OS releases the lock of a killed train."""
 
     def __init__(self, run: Path):
-        self.path = Path(run) / LOCK_NAME
+        self.run = Path(run)
+        self.lock = FileLock(self.run / LOCK_NAME, timeout=0)  # never wait: refuse a run in use
 
     def __enter__(self) -> RunLock:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        if not self._create():
-            self._take_over()
-        remove_orphan_temps(self.path.parent)
+        self.run.mkdir(parents=True, exist_ok=True)
+        refuse_live_legacy_lock(self.run)
+        try:
+            self.lock.acquire()
+        except Timeout:
+            raise RunError(f"{self.run} is in use by {describe(read_holder(self.run / HOLDER_NAME))} (lock file "
+                           f"{self.run / LOCK_NAME}); wait for it to finish, or stop it") from None
+        try:
+            text = json.dumps({"pid": os.getpid(), "host": socket.gethostname()}).encode("utf-8")
+            atomic_write(self.run / HOLDER_NAME, lambda f: f.write(text))  # a killed train's is overwritten
+            remove_orphan_temps(self.run)
+        except BaseException:
+            self.__exit__()
+            raise
         return self
 
     def __exit__(self, *exc) -> None:
-        self.path.unlink(missing_ok=True)
-
-    def _create(self) -> bool:
-        """Create the lock atomically (O_CREAT | O_EXCL) with our pid and host; False if one exists."""
-        try:
-            fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            return False
-        with os.fdopen(fd, "w") as f:
-            json.dump({"pid": os.getpid(), "host": socket.gethostname()}, f)
-        return True
-
-    def _holder(self) -> tuple[int, str]:
-        """The (pid, host) written in the existing lock; RunError when it cannot be read."""
-        try:
-            holder = json.loads(self.path.read_text(encoding="utf-8"))
-            return int(holder["pid"]), str(holder["host"])
-        except FileNotFoundError:  # released between our create and this read
-            return 0, ""
-        except (ValueError, KeyError, TypeError):
-            raise RunError(f"{self.path.parent} has an unreadable lock file {self.path}; if no train is running "
-                           f"there, delete it and try again") from None
-
-    def _take_over(self) -> None:
-        """Take over the lock of a process that is gone; RunError naming the holder of a live one."""
-        pid, host = self._holder()
-        if pid and (host != socket.gethostname() or pid_alive(pid)):
-            where = "" if host == socket.gethostname() else f" on host {host}"
-            raise RunError(f"{self.path.parent} is in use by process {pid}{where} (lock file {self.path}); wait "
-                           f"for it to finish, or delete the lock file if that process is not a train")
-        if pid:
-            print(f"{self.path.parent}: taking over the stale lock of process {pid}, which is no longer running",
-                  file=sys.stderr)
-        self.path.unlink(missing_ok=True)
-        if not self._create():  # another train took it over first
-            raise RunError(f"{self.path.parent} is in use: another train took its lock {self.path} just now")
+        (self.run / HOLDER_NAME).unlink(missing_ok=True)  # while still holding: never another train's file
+        self.lock.release()

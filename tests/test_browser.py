@@ -62,27 +62,49 @@ def voila_url(tmp_path):
             proc.wait(timeout=15)
 
 
-def test_step_slider_changes_the_rendered_explorer_image(voila_url):
+def test_a_typed_instruction_changes_the_actions_and_the_attention_image(voila_url):
     from playwright.sync_api import sync_playwright
 
     url, log = voila_url
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, timeout=60_000)
         try:
-            page = browser.new_page(viewport={"width": 1400, "height": 1200})
+            page = browser.new_page(viewport={"width": 1600, "height": 1400})
             page.goto(url, timeout=240_000)  # Voila runs the whole notebook before the page is complete
-            image = page.locator("img.widget-image").first
+            image = page.locator("img.explorer-attention").first
             image.wait_for(state="visible", timeout=240_000)
+            actions = page.locator(".explorer-header code.episode-actions").first
+            message = page.locator(".explorer-message").first
+
+            # the step slider: the kernel redraws the attention of the next step
             readout = page.locator(".widget-slider .widget-readout").first
             assert readout.inner_text() == "0", log.read_text()[-2000:]
             src, pixels = image.get_attribute("src"), image.screenshot()
             handle = page.locator(".widget-slider .noUi-handle").first
             handle.focus()
             handle.press("ArrowRight")  # the slider's keyboard step: 0 -> 1
-            page.wait_for_function("old => document.querySelector('img.widget-image').src !== old", arg=src,
+            page.wait_for_function("old => document.querySelector('img.explorer-attention').src !== old", arg=src,
                                    timeout=60_000)
             assert readout.inner_text() == "1"
             page.get_by_text("step 2/").first.wait_for(timeout=30_000)  # the info line follows the kernel's step
             assert image.screenshot() != pixels
+
+            # a word outside the vocabulary: named in one line, nothing replayed
+            instruction = page.locator(".explorer-instruction input")
+            before, src = actions.inner_text(), image.get_attribute("src")
+            instruction.fill("go to the pink door")
+            page.locator("button.explorer-replay").click()
+            page.get_by_text("unknown word 'pink'").wait_for(timeout=60_000)
+            assert "nothing replayed" in message.inner_text()
+            assert actions.inner_text() == before and image.get_attribute("src") == src
+
+            # a mission of the vocabulary's words: both agents replay the same scene under it
+            instruction.fill("go to the blue door")
+            page.locator("button.explorer-replay").click()
+            page.get_by_text("replayed scene").wait_for(timeout=120_000)  # sent after the new pictures
+            assert "go to the blue door" in message.inner_text() and "the reward follows it" in message.inner_text()
+            assert actions.inner_text() != before, f"the actions stayed {before!r}"
+            assert image.get_attribute("src") != src and image.screenshot() != pixels
+            assert "go to the blue door" in page.locator(".explorer-header").first.inner_text()
         finally:
             browser.close()

@@ -1,3 +1,4 @@
+import argparse
 import contextlib
 import csv
 import io
@@ -42,7 +43,7 @@ def test_train_quick_writes_the_run_and_a_second_call_says_complete(model, tmp_p
     args = ["train", "--setting", "multitask", "--model", model, "--preset", "quick", "--out", str(tmp_path)]
     assert main(args) == 0
     run = tmp_path / "multitask" / model / "seed0"
-    assert {p.name for p in run.iterdir()} == {"config.json", "log.csv", "checkpoint.pt", "history.json"}
+    assert {p.name for p in run.iterdir()} == {"config.json", "log.csv", "checkpoint.pt", "history.json", "train.lock"}
     rows = read_log(run)
     assert [r["update"] for r in rows] == ["1", "2"] and rows[-1]["step"] == "128"
     for column in ("return_mean", "episodes", "fps", "wall_s", "loss_ppo", "loss_mask", "entropy", "value_loss",
@@ -192,14 +193,25 @@ def test_no_command_prints_the_usage_and_version_prints_the_version(capsys):
     assert exit_info.value.code == 0 and capsys.readouterr().out.strip() == "lambert-tutorial 0.1.0"
 
 
-@pytest.mark.parametrize("command", ["train", "reproduce", "evaluate", "figures", "summarize", "compare", "bench",
-                                     "demo"])
+def subcommands() -> dict[str, argparse.ArgumentParser]:
+    """Every subcommand the parser knows, so that a new one is checked too."""
+    (action,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    return action.choices
+
+
+def test_the_subcommands_include_the_documented_ones():
+    assert {"train", "reproduce", "evaluate", "figures", "summarize", "compare", "claims", "bench",
+            "demo"} <= set(subcommands())
+
+
+@pytest.mark.parametrize("command", subcommands())
 def test_each_command_help_has_a_description_an_example_and_the_defaults(command, capsys):
     with pytest.raises(SystemExit):
         main([command, "--help"])
     out = capsys.readouterr().out
     assert f"example:\n  lambert-tutorial {command}" in out
-    assert ("(default:" in out or command == "figures") and "(default: None)" not in out  # figures: all required
+    optional = [a for a in subcommands()[command]._actions if not a.required and a.dest != "help"]
+    assert ("(default:" in out or not optional) and "(default: None)" not in out
 
 
 def test_train_ends_by_naming_the_run_and_the_commands_to_evaluate_and_draw_it(tmp_path, capsys):

@@ -10,7 +10,8 @@ from torch import nn
 from lambert_tutorial.agents import AgentOutput, make_agent
 from lambert_tutorial.config import quick
 from lambert_tutorial.envs import GOTO_DOOR, N_ACTIONS
-from lambert_tutorial.evaluate import color_word_sensitivity, play_episodes, reading_probe, summarize
+from lambert_tutorial.evaluate import play_episodes, reading_probe, summarize
+from lambert_tutorial.grounding import color_word_sensitivity
 from lambert_tutorial.tokenizer import Tokenizer
 
 LEFT, RIGHT, FORWARD, DONE = 0, 1, 2, 6

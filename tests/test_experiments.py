@@ -12,6 +12,12 @@ def test_multitask_return_is_the_mean_of_the_task_means():
     assert row["return_mean/Fetch-5x5-N2"] == 1.0
     assert row["return_mean/GoToDoor-5x5"] == pytest.approx(0.2)
     assert row["return_mean"] == pytest.approx(0.6)  # not 0.4, the mean over episodes
+    assert row["return_std"] == pytest.approx(0.37417, abs=1e-5)  # population std of all four returns, every task
+
+
+def test_return_std_is_zero_for_one_episode_and_absent_for_none():
+    assert episode_stats([Episode(0, 0, "get a red key", 1.0, 3)], (FETCH,))["return_std"] == 0.0
+    assert "return_std" not in episode_stats([], (FETCH,))
 
 
 def test_no_overall_return_until_every_task_finished_an_episode():

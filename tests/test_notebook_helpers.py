@@ -3,7 +3,11 @@
 import pytest
 
 import lambert_tutorial.notebook as notebook
-from lambert_tutorial.notebook import parameters, runs_are_complete
+from lambert_tutorial.envs import GOTO_DOOR
+from lambert_tutorial.experiments import run_dir
+from lambert_tutorial.notebook import always_trains, finished_run, parameters, runs_are_complete, train_live
+from lambert_tutorial.results import read_curve
+from lambert_tutorial.runlog import read_config, save_checkpoint
 from lambert_tutorial.sweep import sweep
 
 
@@ -39,3 +43,35 @@ def test_runs_are_complete_checks_every_update_of_every_seed(monkeypatch):
     log.write_text("".join(log.read_text().splitlines(keepends=True)[:-1]))  # the last update's row lost
     with pytest.raises(AssertionError):
         runs_are_complete(p, "scratch", models=("cnn-gru",))
+
+
+def test_the_live_run_trains_in_every_mode_into_a_fresh_temporary_directory(monkeypatch):
+    shipped = notebook.Parameters(quick=False, trains=False, preset="small", seeds=[0, 1, 2], runs=notebook.SHIPPED)
+    monkeypatch.setenv("LAMBERT_QUICK", "1")
+    for mode, preset in ((shipped, "small"), (parameters(), "quick")):
+        live = always_trains(mode, "small")
+        assert live.trains and live.preset == preset and live.seeds == [0] and list(live.runs.iterdir()) == []
+        assert notebook.REPO not in live.runs.parents and live.runs != mode.runs
+
+
+def test_train_live_takes_the_task_and_steps_draws_the_target_and_every_point(monkeypatch):
+    monkeypatch.setenv("LAMBERT_QUICK", "1")
+    live = always_trains(parameters(), "small")
+    fig = train_live(live, "scratch", models=("cnn-gru",), env=GOTO_DOOR, steps=192, target=0.8)  # 3 quick updates
+    run = run_dir(live.runs, "scratch", "cnn-gru", 0)
+    config = read_config(run)
+    assert config["envs"]["scratch"] == [GOTO_DOOR] and config["total_steps"] == 192
+    target, curve = fig.axes[0].get_lines()
+    assert list(target.get_ydata()) == [0.8, 0.8] and target.get_linestyle() == "--"
+    steps, returns = read_curve(run)
+    assert list(curve.get_xdata()) == list(steps) == [64.0, 128.0, 192.0] and list(curve.get_ydata()) == list(returns)
+    assert fig.axes[0].get_title().startswith("scratch, GoToDoor-5x5: done in")
+
+
+def test_finished_run_names_only_a_run_trained_to_its_end(tmp_path):
+    run = run_dir(tmp_path, "multitask", "lambert", 0)
+    assert finished_run(tmp_path, "multitask", "lambert") is None  # nothing there
+    save_checkpoint(run / "checkpoint.pt", {"agent": {}, "update": 3, "step": 192, "complete": False})
+    assert finished_run(tmp_path, "multitask", "lambert") is None  # still training
+    save_checkpoint(run / "checkpoint.pt", {"agent": {}, "update": 100, "step": 806_400, "complete": True})
+    assert finished_run(tmp_path, "multitask", "lambert") == run

@@ -113,7 +113,7 @@ def test_update_runs_k_epochs_and_reports_finite_terms(rollout):
     before = [p.detach().clone() for p in agent.parameters()]
     update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
     terms = update(rollout, torch.device("cpu"))
-    assert set(terms) == {"loss_ppo", "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac"}
+    assert set(terms) == {"loss_ppo", "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac", "grad_norm"}
     assert all(math.isfinite(v) for v in terms.values())
     # 64 samples, minibatch 32, 2 epochs: 4 optimiser steps
     assert update.optimizer.state[next(agent.parameters())]["step"].item() == 4
@@ -190,9 +190,29 @@ def test_ppo_only_clip_clips_the_ppo_gradient_and_adds_the_mask_gradient_whole(r
     assert norm > 1e-3
     loss, terms = update.minibatch_loss(samples)
     update.optimizer.step = lambda: None  # keep the gradients for a look
-    update.step(loss, terms)
+    assert update.step(loss, terms) == pytest.approx(norm.item())  # the norm of what is clipped, before clipping
     for p, gp, gm in zip(params, g_ppo, g_mask):
         torch.testing.assert_close(p.grad, zero(gp, p) * (1e-3 / (norm + 1e-6)) + zero(gm, p))
+
+
+def test_the_logged_grad_norm_is_the_mean_over_steps_of_the_whole_gradient_norm_before_clipping(rollout):
+    torch.manual_seed(1)
+    tokenizer = Tokenizer()
+    cfg = quick("multitask", "lambert")
+    cfg.ppo = replace(cfg.ppo, max_grad_norm=1e-3)  # joint clipping, and surely clipped
+    update = PPOUpdate(make_agent(cfg.model, tokenizer), tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask,
+                       torch.Generator().manual_seed(0))
+    norms, step = [], update.step
+
+    def step_by_hand(loss, terms):
+        grads = torch.autograd.grad(loss, list(update.agent.parameters()), retain_graph=True, allow_unused=True)
+        norms.append(torch.linalg.vector_norm(torch.cat([g.flatten() for g in grads if g is not None])).item())
+        return step(loss, terms)
+
+    update.step = step_by_hand
+    terms = update(rollout, torch.device("cpu"))
+    assert len(norms) == 4 and all(n > 1e-3 for n in norms)
+    assert terms["grad_norm"] == pytest.approx(sum(norms) / len(norms), rel=1e-5)
 
 
 def test_warmup_raises_the_learning_rate_linearly_then_holds_it(rollout):

@@ -18,13 +18,14 @@ from lambert_tutorial.cli import main
 from lambert_tutorial.config import quick
 from lambert_tutorial.experiments import train
 from lambert_tutorial.ppo import PPOUpdate
+from lambert_tutorial.runlock import RunLock
 from lambert_tutorial.runlog import load_checkpoint, save_checkpoint
 from lambert_tutorial.tokenizer import Tokenizer
 
 UPDATES = 5  # of the quick preset's 4 envs x 16 steps
 QUICK_TRAIN = ["train", "--setting", "scratch", "--model", "lambert", "--preset", "quick",
                "--steps", str(UPDATES * 64)]
-RUN_FILES = {"config.json", "log.csv", "checkpoint.pt", "history.json"}
+RUN_FILES = {"config.json", "log.csv", "checkpoint.pt", "history.json", "train.lock"}  # the OS lock's file stays
 # A process that kills itself (SIGKILL: no cleanup runs) at one point of the training loop, then runs the CLI.
 DRIVER = textwrap.dedent("""
     import io, os, signal, sys
@@ -114,12 +115,11 @@ def test_a_run_killed_three_times_ends_bit_identical_to_an_uninterrupted_one(tmp
     # 3. half-way through writing update 4's checkpoint: update 3's stays whole, a temp file is left
     assert run_cli(["mid-write", "4"] + args, driver).returncode == -signal.SIGKILL
     assert load_checkpoint(run / "checkpoint.pt")["update"] == 3 and len(read_log(run)) == 4
-    assert [p.name for p in run.glob(".checkpoint.pt.tmp-*")] and (run / "lock").exists()
-    # 4. a plain re-run of the same command finishes it
+    assert [p.name for p in run.glob(".checkpoint.pt.tmp-*")] and (run / "train.pid").exists()
+    # 4. a plain re-run of the same command finishes it: the OS released the killed train's lock
     resumed = run_cli(args)
     assert resumed.returncode == 0, resumed.stderr
-    assert "taking over the stale lock" in resumed.stderr
-    assert {p.name for p in run.iterdir()} == RUN_FILES  # lock and temp file gone
+    assert {p.name for p in run.iterdir()} == RUN_FILES  # the killed train's holder file and temp file gone
 
     assert reference.wait(timeout=120) == 0, (tmp_path / "reference.err").read_text()
     expected = load_checkpoint(tmp_path / "reference" / "scratch" / "lambert" / "seed0" / "checkpoint.pt")
@@ -221,7 +221,7 @@ def test_checkpoints_hold_only_tensors_and_plain_values_and_config_is_json(finis
             return all(plain(v) for v in value)
         return value is None or isinstance(value, (torch.Tensor, bool, int, float, str))
 
-    assert plain(state) and {"agent", "optimizer", "rng", "mask_rng", "collector", "threads"} <= state.keys()
+    assert plain(state) and {"agent", "optimizer", "rng", "mask_rng", "collector", "threads", "torch"} <= state.keys()
     assert isinstance(state["mask_rng"], torch.Tensor) and isinstance(state["rng"]["torch"], torch.Tensor)
 
 
@@ -259,8 +259,8 @@ def test_a_run_directory_of_another_config_is_refused_naming_the_fields(move_to,
 
 # --- the lock of a run directory in use ---
 
-def write_lock(run: Path, pid: int, host: str = socket.gethostname()) -> None:
-    (run / "lock").write_text(f'{{"pid": {pid}, "host": "{host}"}}')
+def write_holder(run: Path, pid: int, host: str = socket.gethostname(), name: str = "train.pid") -> None:
+    (run / name).write_text(f'{{"pid": {pid}, "host": "{host}"}}')
 
 
 @pytest.mark.parametrize("host, message", [(socket.gethostname(), "in use by process {pid} (lock file"),
@@ -268,31 +268,44 @@ def write_lock(run: Path, pid: int, host: str = socket.gethostname()) -> None:
 def test_a_second_train_on_a_run_in_use_is_refused_naming_the_directory_and_the_pid(host, message, finished,
                                                                                      tmp_path, capsys):
     out, run = copy_of(finished, tmp_path)
-    write_lock(run, os.getpid(), host)  # this test's own process: certainly alive
-    before = files_of(out)
-    err = refused(train_args(out), capsys)
-    assert str(run) in err and message.format(pid=os.getpid()) in err
-    assert files_of(out) == before  # the holder's lock is left alone
+    with RunLock(run):  # held by this test's process, as a train holds it
+        write_holder(run, os.getpid(), host)
+        before = files_of(out)
+        err = refused(train_args(out), capsys)
+        assert files_of(out) == before  # the holder's files are left alone
+    assert str(run) in err and message.format(pid=os.getpid()) in err and str(run / "train.lock") in err
 
 
-def test_an_unreadable_lock_is_refused_saying_what_to_do(finished, tmp_path, capsys):
+def test_a_run_in_use_whose_holder_file_is_unreadable_is_refused_without_a_pid(finished, tmp_path, capsys):
     out, run = copy_of(finished, tmp_path)
-    (run / "lock").write_text("")  # e.g. written by another tool
-    assert "unreadable lock file" in refused(train_args(out), capsys)
+    with RunLock(run):
+        (run / "train.pid").write_text("")  # e.g. the holder has not written it yet
+        err = refused(train_args(out), capsys)
+    assert f"{run} is in use by another process (lock file" in err
 
 
-def test_a_stale_lock_of_a_dead_process_is_taken_over_with_a_notice(finished, tmp_path, capsys):
+def test_the_lock_of_a_killed_train_is_free_and_old_lock_files_of_dead_trains_are_ignored(finished, tmp_path):
     out, run = copy_of(finished, tmp_path)
     gone = subprocess.Popen([sys.executable, "-c", "pass"])
     gone.wait()  # reaped: its pid is free
-    write_lock(run, gone.pid)
+    write_holder(run, gone.pid)  # what a SIGKILLed train leaves
+    write_holder(run, gone.pid, name="lock")  # the lock file of a version before filelock
     cfg = quick("scratch", "cnn-gru")
     cfg.total_steps = 192
     held = []
-    train(cfg, out, progress=False, on_update=lambda row: held.append((run / "lock").read_text()))
-    assert f"{run}: taking over the stale lock of process {gone.pid}" in capsys.readouterr().err
-    assert f'"pid": {os.getpid()}' in held[0]  # held by this process while it trains
-    assert {p.name for p in run.iterdir()} == RUN_FILES and len(read_log(run)) == 3
+    train(cfg, out, progress=False, on_update=lambda row: held.append((run / "train.pid").read_text()))
+    assert f'"pid": {os.getpid()}' in held[0]  # named by this process while it trains
+    assert {p.name for p in run.iterdir()} == RUN_FILES | {"lock"} and len(read_log(run)) == 3
+    assert (run / "lock").read_text() == f'{{"pid": {gone.pid}, "host": "{socket.gethostname()}"}}'  # left as is
+
+
+def test_a_run_held_by_a_live_train_of_a_version_before_filelock_is_refused(finished, tmp_path, capsys):
+    out, run = copy_of(finished, tmp_path)
+    write_holder(run, os.getpid(), name="lock")  # this test's own process: certainly alive
+    before = files_of(out)
+    err = refused(train_args(out), capsys)
+    assert f"{run} is in use by process {os.getpid()} (lock file {run / 'lock'})" in err
+    assert files_of(out) == before
 
 
 def test_a_resume_with_another_thread_count_says_it_is_not_bit_identical(finished, tmp_path, capsys):
@@ -307,6 +320,32 @@ def test_a_resume_with_another_thread_count_says_it_is_not_bit_identical(finishe
     err = capsys.readouterr().err
     assert f"trained with {saved} torch threads and resumes with {saved + 1}" in err
     assert f"OMP_NUM_THREADS={saved}" in err
+
+
+def test_a_log_written_before_return_std_and_grad_norm_resumes_and_gains_them(finished, tmp_path):
+    out, run = copy_of(finished, tmp_path)
+    old_rows = [{k: v for k, v in r.items() if k not in ("return_std", "grad_norm")} for r in read_log(run)]
+    with open(run / "log.csv", "w", newline="") as f:  # as an older version wrote it
+        writer = csv.DictWriter(f, list(old_rows[0]))
+        writer.writeheader()
+        writer.writerows(old_rows)
+    assert main(train_args(out)) == 0
+    rows = read_log(run)
+    assert [{k: v for k, v in r.items() if k not in ("return_std", "grad_norm")} for r in rows[:2]] == old_rows
+    assert [(r["return_std"], r["grad_norm"]) for r in rows[:2]] == [("", ""), ("", "")]
+    assert float(rows[2]["grad_norm"]) > 0 and float(rows[2]["return_std"]) >= 0
+
+
+def test_a_resume_under_another_torch_version_says_it_is_not_bit_identical(finished, tmp_path, capsys):
+    out, run = copy_of(finished, tmp_path)
+    state = load_checkpoint(run / "checkpoint.pt")
+    assert state["torch"] == torch.__version__  # recorded by the train that wrote it
+    save_checkpoint(run / "checkpoint.pt", {**state, "torch": "2.4.0"})  # as if trained under another release
+    assert main(train_args(out)) == 0
+    err = capsys.readouterr().err
+    assert f"trained with torch 2.4.0 and resumes with torch {torch.__version__}" in err
+    assert "not bit-identically (resume with torch 2.4.0 for that)" in err
+    assert "torch threads" not in err  # the thread count is the same
 
 
 # --- bad values at the command line ---

@@ -6,9 +6,9 @@ import torch
 from lambert_tutorial.cli import main
 from lambert_tutorial.config import quick
 from lambert_tutorial.experiments import train
-from lambert_tutorial.explorer import load_agent
+from lambert_tutorial.recording import load_model
 from lambert_tutorial.runlog import keep_final_weights, load_checkpoint, load_final, save_checkpoint
-from lambert_tutorial.sweep import Job, sweep, sweep_jobs
+from lambert_tutorial.sweep import Job, sweep, sweep_jobs, sweep_plan
 
 
 def test_the_sweep_starts_multitask_then_transfer_then_scratch_lambert_models_first():
@@ -16,6 +16,12 @@ def test_the_sweep_starts_multitask_then_transfer_then_scratch_lambert_models_fi
     assert [j.setting for j in order] == ["multitask"] * 6 + ["transfer"] * 6 + ["scratch"] * 6
     assert order[:4] == [Job("multitask", "lambert", 0), Job("multitask", "lambert", 1),
                          Job("multitask", "lambert-noml", 0), Job("multitask", "lambert-noml", 1)]
+
+
+def test_a_transfer_run_waits_for_its_multitask_run_only_when_the_sweep_trains_that_too():
+    multitask, transfer, scratch = (Job(s, "lambert", 0) for s in ("multitask", "transfer", "scratch"))
+    assert sweep_plan(models=("lambert",), seeds=(0,)) == {multitask: None, transfer: multitask, scratch: None}
+    assert sweep_plan(models=("lambert",), seeds=(0,), settings=("transfer",)) == {transfer: None}  # trained before
 
 
 def test_two_jobs_train_the_same_runs_as_one_after_another(tmp_path):
@@ -36,7 +42,7 @@ def test_final_weights_only_ships_each_finished_run_and_it_still_serves_transfer
     assert [r.parent.parent.name for r in runs] == ["multitask", "transfer", "scratch"]  # transfer read weights.pt
     for run in runs:
         assert {p.name for p in run.iterdir()} == {"config.json", "log.csv", "history.json", "per_mission.json",
-                                                   "weights.pt"}
+                                                   "weights.pt", "train.lock"}
         assert set(torch.load(run / "weights.pt", weights_only=True)) == {"agent", "update", "step", "complete",
                                                                           "wall_s"}
     train = ["train", "--setting", "multitask", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
@@ -45,7 +51,7 @@ def test_final_weights_only_ships_each_finished_run_and_it_still_serves_transfer
     assert main(train + ["--steps", "256"]) == 2
     assert "cannot be lengthened" in capsys.readouterr().err
     assert main(["evaluate", "--run", str(runs[0]), "--episodes", "4"]) == 0
-    agent, _ = load_agent(runs[0])
+    agent, _ = load_model(runs[0])
     assert all(torch.equal(v, load_final(runs[0])["agent"][k]) for k, v in agent.state_dict().items())
 
 

@@ -1,0 +1,146 @@
+"""Does the agent tie the mission's words to what it sees? Probes on observations of a random walk.
+
+Two probes of the mission's color word ('fetch a *yellow* ball'): how much the policy moves when the word is
+swapped for another color (`color_word_sensitivity`), and whether the mask-prediction head recovers the word
+when it is masked and the named object is in view (`color_word_recovery`), which needs vision and language read
+together: the word itself is gone, only the image shows which color the named kind of object has.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from minigrid.core.constants import COLOR_NAMES, COLOR_TO_IDX, OBJECT_TO_IDX
+
+from lambert_tutorial.envs import N_ACTIONS, make_vector_env
+from lambert_tutorial.tokenizer import TokenBatch, Tokenizer
+
+
+def random_walk(env_ids: tuple[str, ...], n_obs: int, seed: int) -> tuple[np.ndarray, list[str]]:
+    """`n_obs` observations of uniformly random actions: images (n_obs, 7, 7, 3) uint8 and their missions."""
+    envs = make_vector_env(env_ids, 8 * len(env_ids))
+    rng, obs, images, missions = np.random.default_rng(seed), envs.reset(seed), [], []
+    while len(missions) < n_obs:
+        images.append(obs["image"])
+        missions += obs["mission"]
+        obs = envs.step(rng.integers(0, N_ACTIONS, envs.num_envs)).obs
+    envs.close()
+    return np.concatenate(images)[:n_obs], missions[:n_obs]
+
+
+def color_word_position(tokenizer: Tokenizer, mission: str) -> int:
+    """Sequence position of the mission's color word: every mission ends '<color> <object>'."""
+    return tokenizer.language_start + len(mission.split()) - 2
+
+
+def _device(agent) -> torch.device:
+    return next(agent.parameters(), torch.empty(0)).device  # (a scripted agent has no parameters)
+
+
+def color_word_sensitivity(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], n_obs: int = 320,
+                           seed: int = 1) -> dict:
+    """How much the policy depends on the mission's color word: swap it for another color on observations of a
+    random walk and measure the change of pi(.|o) (mean total variation; 0 for an agent blind to it), and, for a
+    BERT, the [CLS] attention each layer gives the word (mean over heads)."""
+    images, missions = random_walk(env_ids, n_obs, seed)
+    rng = np.random.default_rng(seed)
+    tokens = tokenizer.encode(images, missions)
+    at = torch.tensor([color_word_position(tokenizer, m) for m in missions])
+    original = torch.tensor([COLOR_NAMES.index(m.split()[-2]) for m in missions])
+    another = (original + torch.from_numpy(rng.integers(1, len(COLOR_NAMES), n_obs))) % len(COLOR_NAMES)
+    swapped = tokens.input_ids.clone()
+    swapped[torch.arange(n_obs), at] = torch.tensor([tokenizer.token_to_id[c] for c in COLOR_NAMES])[another]
+    device = _device(agent)
+    with torch.no_grad():
+        out = agent(tokens.to(device), need_weights=True)
+        other = agent(tokenizer.from_ids(swapped).to(device))
+    tv = 0.5 * (out.logits.softmax(-1) - other.logits.softmax(-1)).abs().sum(-1).mean()
+    attention = [float(a[torch.arange(n_obs), :, 0, at.to(device)].mean()) for a in out.attentions or []]
+    return {"policy_tv": float(tv), "cls_attention_by_layer": attention, "observations": n_obs}
+
+
+def predict_masked(agent, tokens: TokenBatch, tokenizer: Tokenizer, positions: torch.Tensor) -> torch.Tensor:
+    """The mask-prediction head's distribution over the vocabulary, (B, vocab), at `positions` (B,) once the
+    token there is replaced by [MASK]. Only the lamBERT models have the head (w/o ML has it, never trained)."""
+    rows = torch.arange(len(tokens))
+    ids = tokens.input_ids.clone()
+    ids[rows, positions] = tokenizer.mask_id
+    device = _device(agent)
+    with torch.no_grad():
+        out = agent(tokenizer.from_ids(ids).to(device), need_mlm=True)
+    if out.mlm_logits is None:
+        raise ValueError(f"{type(agent).__name__} has no mask-prediction head; only the lamBERT models have one")
+    return out.mlm_logits[rows.to(device), positions.to(device)].softmax(-1).cpu()
+
+
+def named_object_in_view(image: np.ndarray, mission: str) -> bool:
+    """The view (7, 7, 3) shows an object of the mission's type and color, and none of that type in another
+    color: the masked color word can then be read off the image."""
+    *_, color, kind = mission.split()
+    of_kind = image[..., 0] == OBJECT_TO_IDX[kind]
+    return bool(of_kind.any() and (image[..., 1][of_kind] == COLOR_TO_IDX[color]).all())
+
+
+def color_word_recovery(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], n_obs: int = 2000,
+                        seed: int = 2) -> dict:
+    """Mask the mission's color word and ask the mask-prediction head for it, among the six color words:
+    accuracy and mean probability of the true word, where the named object is in view (the image tells the
+    answer) and where it is not (nothing does: chance is 1/6 by accuracy). A head that grounds words in the
+    image does better in view than out of it."""
+    images, missions = random_walk(env_ids, n_obs, seed)
+    tokens = tokenizer.encode(images, missions)
+    at = torch.tensor([color_word_position(tokenizer, m) for m in missions])
+    probs = predict_masked(agent, tokens, tokenizer, at)[:, [tokenizer.token_to_id[c] for c in COLOR_NAMES]]
+    truth = torch.tensor([COLOR_NAMES.index(m.split()[-2]) for m in missions])
+    correct = probs.argmax(1) == truth
+    p_true = probs[torch.arange(n_obs), truth] / probs.sum(1)  # renormalised over the color words
+    in_view = torch.tensor([named_object_in_view(i, m) for i, m in zip(images, missions)])
+    result = {}
+    for name, where in (("in_view", in_view), ("not_in_view", ~in_view)):
+        n = int(where.sum())
+        result[name] = {"observations": n,
+                        "accuracy": float(correct[where].float().mean()) if n else float("nan"),
+                        "p_true": float(p_true[where].mean()) if n else float("nan")}
+    return result
+
+
+SCENERY = tuple(OBJECT_TO_IDX[t] for t in ("unseen", "empty", "wall", "floor"))  # cells that hold no object or door
+
+
+def attention_peaks(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], layer: int = 1, n_obs: int = 1000,
+                    seed: int = 3) -> dict:
+    """Where each head's [CLS] attention of `layer` peaks (paper Fig. 6 describes type, color and word heads):
+    per head, how often its most-attended type token is an object or door cell, its most-attended color token is
+    the cell of the named object, and its most-attended word is the color word, each beside the rate a head
+    attending uniformly at random would give (chance). Observations of a random walk; each rate counts only those
+    where it can be hit (an object or door in view; the named object in view)."""
+    images, missions = random_walk(env_ids, n_obs, seed)
+    tokens = tokenizer.encode(images, missions)
+    with torch.no_grad():
+        row = agent(tokens.to(_device(agent)), need_weights=True).attentions[layer][:, :, 0].cpu()  # (B, heads, L)
+    types = torch.from_numpy(images[..., 0].transpose(0, 2, 1).reshape(n_obs, -1).astype(np.int64))  # token order
+    colors = torch.from_numpy(images[..., 1].transpose(0, 2, 1).reshape(n_obs, -1).astype(np.int64))
+    thing = ~torch.isin(types, torch.tensor(SCENERY))  # (B, 49)
+    named = torch.zeros_like(thing)
+    for b, m in enumerate(missions):
+        *_, color, kind = m.split()
+        named[b] = (types[b] == OBJECT_TO_IDX[kind]) & (colors[b] == COLOR_TO_IDX[color])
+    n_cells = types.shape[1]
+    type_peak = row[:, :, 1:1 + n_cells].argmax(-1)  # (B, heads)
+    color_peak = row[:, :, 1 + n_cells:1 + 2 * n_cells].argmax(-1)
+    word_rows = torch.stack([row[b, :, tokenizer.language_start:tokenizer.language_start + len(m.split())].argmax(-1)
+                             == len(m.split()) - 2 for b, m in enumerate(missions)])  # (B, heads)
+    has_thing, has_named = thing.any(1), named.any(1)
+    hit = lambda where, peak: where.gather(1, peak)  # (B, heads): is the peak cell one of `where`
+    return {
+        "layer": layer + 1,
+        "type_on_object_or_door": {"per_head": hit(thing, type_peak)[has_thing].float().mean(0).tolist(),
+                                   "chance": float(thing[has_thing].float().mean()),
+                                   "observations": int(has_thing.sum())},
+        "color_on_named_object": {"per_head": hit(named, color_peak)[has_named].float().mean(0).tolist(),
+                                  "chance": float(named[has_named].float().mean()),
+                                  "observations": int(has_named.sum())},
+        "word_on_color_word": {"per_head": word_rows.float().mean(0).tolist(),
+                               "chance": float(np.mean([1 / len(m.split()) for m in missions])),
+                               "observations": n_obs},
+    }
