@@ -40,6 +40,21 @@ class Parameters:
         verb = "training (or resuming)" if self.trains else "reading the shipped runs"
         return f"{verb}: preset {self.preset!r}, seeds {self.seeds}, runs under {self.runs}"
 
+    def require(self, *settings: str, models=MODELS) -> None:
+        """When reading the shipped runs: every run of `settings` must be there and finished, or FileNotFoundError
+        says which are missing and what to do (the sweep ships its runs one by one)."""
+        if self.trains:
+            return
+        for setting in settings:
+            missing = [f"{model}/seed{seed}" for model in models for seed in self.seeds
+                       if finished_run(self.runs, setting, model, seed) is None]
+            if missing:
+                done = len(models) * len(self.seeds) - len(missing)
+                raise FileNotFoundError(
+                    f"{done} of {len(models) * len(self.seeds)} shipped {setting} runs are finished under "
+                    f"{self.runs / setting} (not yet: {', '.join(missing)}); set TRAIN = True to train them "
+                    "yourself (hours on 2 cores), or LAMBERT_QUICK=1 for the quick form")
+
 
 def _temporary_directory(prefix: str) -> Path:
     """A fresh directory, removed when the kernel exits."""
@@ -48,9 +63,10 @@ def _temporary_directory(prefix: str) -> Path:
     return runs
 
 
-def parameters(train_yourself: bool = False) -> Parameters:
+def parameters(train_yourself: bool = False, needs: tuple[str, ...] = ()) -> Parameters:
     """Quick mode (LAMBERT_QUICK=1): a fresh temporary directory, never results/ or runs/. Otherwise the shipped
-    results/small, read only, or with `train_yourself` the small preset trained under runs/small."""
+    results/small, read only (its runs of the settings in `needs` finished: Parameters.require), or with
+    `train_yourself` the small preset trained under runs/small."""
     if os.environ.get("LAMBERT_QUICK", "0") == "1":
         runs = _temporary_directory("lambert-quick-")
         return Parameters(quick=True, trains=True, preset="quick", seeds=[0], runs=runs)
@@ -59,7 +75,9 @@ def parameters(train_yourself: bool = False) -> Parameters:
     if not any(SHIPPED.glob("*/*/seed*/log.csv")):
         raise FileNotFoundError(f"no shipped runs under {SHIPPED}; set TRAIN = True to train them yourself "
                                 "(hours on 2 cores), or LAMBERT_QUICK=1 for the quick form")
-    return Parameters(quick=False, trains=False, preset="small", seeds=[0, 1, 2], runs=SHIPPED)
+    shipped = Parameters(quick=False, trains=False, preset="small", seeds=[0, 1, 2], runs=SHIPPED)
+    shipped.require(*needs)
+    return shipped
 
 
 def always_trains(params: Parameters, preset: str) -> Parameters:

@@ -75,3 +75,22 @@ def test_finished_run_names_only_a_run_trained_to_its_end(tmp_path):
     assert finished_run(tmp_path, "multitask", "lambert") is None  # still training
     save_checkpoint(run / "checkpoint.pt", {"agent": {}, "update": 100, "step": 806_400, "complete": True})
     assert finished_run(tmp_path, "multitask", "lambert") == run
+
+
+def test_reading_a_setting_needs_every_shipped_run_of_it_finished(monkeypatch, tmp_path):
+    monkeypatch.setenv("LAMBERT_QUICK", "0")
+    monkeypatch.setattr(notebook, "SHIPPED", tmp_path / "results" / "small")
+    for model in ("lambert", "lambert-noml", "cnn-gru"):
+        for seed in (0, 1, 2):
+            run = tmp_path / "results" / "small" / "scratch" / model / f"seed{seed}"
+            run.mkdir(parents=True)
+            (run / "log.csv").write_text("update\n")
+            save_checkpoint(run / "weights.pt", {"agent": {}, "update": 1, "step": 1, "complete": True})
+    assert parameters(needs=("scratch",)).runs == notebook.SHIPPED
+    with pytest.raises(FileNotFoundError, match=r"0 of 9 shipped multitask runs .* \(not yet: lambert/seed0, "):
+        parameters(needs=("multitask",))
+    save_checkpoint(tmp_path / "results/small/scratch/cnn-gru/seed2/weights.pt",
+                    {"agent": {}, "update": 1, "step": 1, "complete": False})  # still training
+    with pytest.raises(FileNotFoundError, match=r"8 of 9 shipped scratch runs .*\(not yet: cnn-gru/seed2\); set TRAIN"):
+        parameters().require("scratch")
+    parameters(train_yourself=True).require("scratch")  # training yourself needs nothing shipped
