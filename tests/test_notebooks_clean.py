@@ -61,3 +61,12 @@ def test_no_notebook_reads_or_writes_runs_of_its_own_choosing(path):
 def test_has_asserts(path):
     assert any(ASSERT_LINE.search(source(c)) for c in code_cells(path)), \
         f"{path.name} has no assert: under pytest --nbval-lax its asserts are its test"
+
+
+def test_no_function_is_defined_in_two_notebooks():
+    """What notebooks share lives in lambert_tutorial/notebook.py, not in copies."""
+    defined: dict[str, list[str]] = {}
+    for path in NOTEBOOKS:
+        for name in {m for c in code_cells(path) for m in re.findall(r"^\s*def (\w+)\(", source(c), flags=re.M)}:
+            defined.setdefault(name, []).append(path.name)
+    assert {n: p for n, p in defined.items() if len(p) > 1} == {}
