@@ -38,7 +38,12 @@ class Parameters:
             return (f"quick mode: the quick preset (2 tiny updates per run: the machinery, not learning), "
                     f"trained in the temporary directory {self.runs}")
         verb = "training (or resuming)" if self.trains else "reading the shipped runs"
-        return f"{verb}: preset {self.preset!r}, seeds {self.seeds}, runs under {self.runs}"
+        return f"{verb}: preset {self.preset!r}, seeds {self.seeds}, runs under {self.where}"
+
+    @property
+    def where(self) -> Path:
+        """The runs' directory as the README names it: relative to the repository when inside it."""
+        return self.runs.relative_to(REPO) if self.runs.is_relative_to(REPO) else self.runs
 
     def require(self, *settings: str, models=MODELS) -> None:
         """When reading the shipped runs: every run of `settings` must be there and finished, or FileNotFoundError
@@ -52,7 +57,7 @@ class Parameters:
                 done = len(models) * len(self.seeds) - len(missing)
                 raise FileNotFoundError(
                     f"{done} of {len(models) * len(self.seeds)} shipped {setting} runs are finished under "
-                    f"{self.runs / setting} (not yet: {', '.join(missing)}); set TRAIN = True to train them "
+                    f"{self.where / setting} (not yet: {', '.join(missing)}); set TRAIN = True to train them "
                     "yourself (hours on 2 cores), or LAMBERT_QUICK=1 for the quick form")
 
 
