@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from lambert_tutorial.agents import make_agent
-from lambert_tutorial.config import from_dict
+from lambert_tutorial.config import MODELS, from_dict
 from lambert_tutorial.evaluate import load_run
 from lambert_tutorial.grounding import attention_peaks
 from lambert_tutorial.plots import MODEL_LABELS
@@ -24,7 +24,6 @@ from lambert_tutorial.runlog import load_final, read_config
 
 HOLDS, FAILS, UNTESTED = "holds", "does not hold", "not tested at this budget"
 LAMBERTS = ("lambert", "lambert-noml")
-MODELS = ("lambert", "lambert-noml", "cnn-gru")
 PEAK_LEVEL = 0.5  # a head "peaks" on a kind of token when its most-attended token is of that kind this often
 
 

@@ -13,7 +13,7 @@ import torch
 from minigrid.core.constants import COLOR_NAMES, COLOR_TO_IDX, OBJECT_TO_IDX
 
 from lambert_tutorial.envs import N_ACTIONS, make_vector_env
-from lambert_tutorial.tokenizer import TokenBatch, Tokenizer
+from lambert_tutorial.tokenizer import N_VISION, TokenBatch, Tokenizer
 
 
 def random_walk(env_ids: tuple[str, ...], n_obs: int, seed: int) -> tuple[np.ndarray, list[str]]:
@@ -118,14 +118,14 @@ def attention_peaks(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], layer
     tokens = tokenizer.encode(images, missions)
     with torch.no_grad():
         row = agent(tokens.to(_device(agent)), need_weights=True).attentions[layer][:, :, 0].cpu()  # (B, heads, L)
-    types = torch.from_numpy(images[..., 0].transpose(0, 2, 1).reshape(n_obs, -1).astype(np.int64))  # token order
-    colors = torch.from_numpy(images[..., 1].transpose(0, 2, 1).reshape(n_obs, -1).astype(np.int64))
+    n_cells = N_VISION // 2
+    types = tokens.input_ids[:, 1:1 + n_cells] - tokenizer.type_offset  # (B, 49) MiniGrid indices, token order
+    colors = tokens.input_ids[:, 1 + n_cells:1 + N_VISION] - tokenizer.color_offset  # color:none -> no real color
     thing = ~torch.isin(types, torch.tensor(SCENERY))  # (B, 49)
     named = torch.zeros_like(thing)
     for b, m in enumerate(missions):
         *_, color, kind = m.split()
         named[b] = (types[b] == OBJECT_TO_IDX[kind]) & (colors[b] == COLOR_TO_IDX[color])
-    n_cells = types.shape[1]
     type_peak = row[:, :, 1:1 + n_cells].argmax(-1)  # (B, heads)
     color_peak = row[:, :, 1 + n_cells:1 + 2 * n_cells].argmax(-1)
     word_rows = torch.stack([row[b, :, tokenizer.language_start:tokenizer.language_start + len(m.split())].argmax(-1)
