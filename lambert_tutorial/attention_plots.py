@@ -132,14 +132,15 @@ def attention_figure(frames: np.ndarray, cls_rows: np.ndarray, words: Sequence[s
         raise ValueError(f"steps {steps} must be non-empty and within 0..{len(frames) - 1}")
     heads = list(range(cls_rows.shape[2]))
     atts = [split_cls_row(cls_rows[t, layer], len(words)) for t in steps]
-    vmax = max(max(float(a.type.max()), float(a.color.max())) for a in atts + [atts[0]])
+    vmax = max(max(float(a.type.max()), float(a.color.max())) for a in atts)
+    word_max = max(float(a.words.max()) for a in atts)
     fig = Figure(figsize=(2.6 + 1.45 * 2 * len(heads) + 2.4, 2.3 * len(steps) + 0.6), layout="constrained")
     axes = _layout(fig, len(steps), len(heads))
     for row, (t, att) in enumerate(zip(steps, atts)):
         box = None if view_boxes is None else view_boxes[t]
         image = _step_row(axes[row], frames[t], box, att, words, heads, max(vmax, 1e-12), None, f"step {t}")
-    for row in axes[1:]:
-        row[-1].sharey(axes[0][-1])  # word weights comparable from step to step
+    for row in axes:  # word weights on one scale from step to step, every bar whole
+        row[-1].set_ylim(0, 1.05 * max(word_max, 1e-12))
     fig.colorbar(image, ax=axes[:, 1:-1].ravel().tolist(), shrink=0.6, label="attention weight (all maps)", pad=0.01)
     axes[0][-1].legend(fontsize=7, loc="upper right")
     fig.suptitle(title or f"[CLS] attention of layer {layer + 1}; the agent's cell is marked")

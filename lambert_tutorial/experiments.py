@@ -19,10 +19,11 @@ from lambert_tutorial.config import GRAD_CLIPS, ExperimentConfig, from_dict, to_
 from lambert_tutorial.envs import Episode, make_env, make_vector_env, task_name
 from lambert_tutorial.evaluate import reading_probe
 from lambert_tutorial.ppo import PPOUpdate
+from lambert_tutorial.rng_state import capture_rng, restore_rng
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlock import RunError, RunLock
 from lambert_tutorial.runlog import (
-    CHECKPOINT_NAME, HISTORY_NAME, WEIGHTS_NAME, RunLog, capture_rng, config_differences, load_checkpoint, read_config, restore_rng, save_checkpoint,
+    CHECKPOINT_NAME, HISTORY_NAME, WEIGHTS_NAME, RunLog, config_differences, load_checkpoint, read_config, save_checkpoint,
     write_config, write_json,
 )
 from lambert_tutorial.runtime import machine, resolve_device, resolve_precision, seed_everything, use_env_processes

@@ -1,4 +1,4 @@
-"""Run directories: CSV training log, atomic checkpoints, RNG state and config.json."""
+"""Run directories: CSV training log, atomic checkpoints, the run index and config.json."""
 
 from __future__ import annotations
 
@@ -7,11 +7,9 @@ import io
 import json
 import os
 import pickle
-import random
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-import numpy as np
 import torch
 
 CONFIG_NAME = "config.json"
@@ -190,73 +188,6 @@ def index_runs(root: Path) -> Path:
         }
     write_json(root / "runs.json", {"runs": runs})
     return root / "runs.json"
-
-
-def capture_rng() -> dict:
-    """Python, numpy-global, torch and CUDA RNG states as weights_only-loadable values."""
-    version, internal, gauss_next = random.getstate()
-    name, key, pos, has_gauss, cached = np.random.get_state(legacy=True)
-    state: dict[str, Any] = {
-        "python": {"version": version, "internal": list(internal), "gauss_next": gauss_next},
-        # uint32 key -> int64 tensor keeps every value and loads under weights_only.
-        "numpy": {"bit_generator": name, "key": torch.from_numpy(key.astype(np.int64)),
-                  "pos": int(pos), "has_gauss": int(has_gauss), "cached_gaussian": float(cached)},
-        "torch": torch.get_rng_state(),
-    }
-    if torch.cuda.is_available():
-        state["cuda"] = torch.cuda.get_rng_state_all()
-    return state
-
-
-def restore_rng(state: dict) -> None:
-    """Restore RNG states saved by capture_rng (CUDA states only where devices exist)."""
-    missing = [k for k in ("python", "numpy", "torch") if k not in state]
-    if missing:
-        raise ValueError(f"RNG state lacks {missing} (has {sorted(state)}); was it made by capture_rng()?")
-    py = state["python"]
-    random.setstate((py["version"], tuple(py["internal"]), py["gauss_next"]))
-    npst = state["numpy"]
-    key = np.asarray(npst["key"]).astype(np.uint32)
-    np.random.set_state((npst["bit_generator"], key, npst["pos"], npst["has_gauss"],
-                         npst["cached_gaussian"]))
-    torch.set_rng_state(state["torch"])
-    if "cuda" in state and torch.cuda.is_available():
-        # A resume on fewer GPUs restores the devices that exist.
-        for i, s in enumerate(state["cuda"][: torch.cuda.device_count()]):
-            torch.cuda.set_rng_state(s, device=i)
-
-
-def _encode(value: Any) -> Any:
-    """Replace numpy arrays (e.g. MT19937 keys) with plain lists tagged by dtype."""
-    if isinstance(value, np.ndarray):
-        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype)}
-    if isinstance(value, dict):
-        return {k: _encode(v) for k, v in value.items()}
-    return value  # Python ints of any size survive weights_only loading unchanged
-
-
-def _decode(value: Any) -> Any:
-    """Inverse of _encode."""
-    if isinstance(value, dict) and "__ndarray__" in value:
-        return np.asarray(value["__ndarray__"], dtype=value["dtype"])
-    if isinstance(value, dict):
-        return {k: _decode(v) for k, v in value.items()}
-    return value
-
-
-def generator_state(g: np.random.Generator) -> dict:
-    """State of a numpy Generator as weights_only-loadable values."""
-    return _encode(g.bit_generator.state)
-
-
-def set_generator_state(g: np.random.Generator, state: dict) -> None:
-    """Restore a numpy Generator from generator_state output."""
-    have = g.bit_generator.state["bit_generator"]
-    if state.get("bit_generator") != have:
-        raise ValueError(
-            f"generator state is for {state.get('bit_generator')!r} but this generator uses {have!r}"
-        )
-    g.bit_generator.state = _decode(state)
 
 
 def write_json(path: Path, data: dict) -> None:

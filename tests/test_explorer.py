@@ -416,6 +416,12 @@ def test_attention_figure_rows_are_steps_on_one_scale_layer_and_errors(recording
     assert clims == {(0, vision.max())}
     bars = [p.get_height() for p in fig.axes[1 * per_step + per_step - 1].patches]  # step 2's words: head-major
     np.testing.assert_allclose(bars, recording.cls_rows[2, 1, :, WORD_START:WORD_START + 5].ravel())
+    low_first = np.full((2, 3, 4, 107), 1e-3)  # step 1's words get six times the attention of step 0's
+    low_first[0, 1, :, WORD_START:WORD_START + 5], low_first[1, 1, :, WORD_START:WORD_START + 5] = 0.1, 0.6
+    two = attention_figure(recording.frames[:2], low_first, recording.words)
+    word_axes = [two.axes[per_step - 1], two.axes[2 * per_step - 1]]
+    assert word_axes[0].get_ylim() == word_axes[1].get_ylim()  # one scale for every step's words ...
+    assert word_axes[0].get_ylim()[1] >= 0.6  # ... on which the tallest bar of any step is whole
     np.testing.assert_array_equal(map_images(fig.axes[2 * per_step + 5])[0].get_array(),
                                   recording.cls_rows[4, 1, 0, 50:99].reshape(7, 7))  # step 4, head 1, color
     assert len(attention_figure(recording.frames, recording.cls_rows, recording.words).axes) == 5 * per_step + 1

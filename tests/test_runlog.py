@@ -1,22 +1,16 @@
-"""Tests for lambert_tutorial.runlog: CSV log, atomic checkpoints, RNG state, config."""
+"""Tests for lambert_tutorial.runlog: CSV log, atomic checkpoints, config."""
 
-import random
 
-import numpy as np
 import pytest
 import torch
 
 from lambert_tutorial.runlog import (
     CheckpointError,
     RunLog,
-    capture_rng,
     config_differences,
-    generator_state,
     load_checkpoint,
     read_config,
-    restore_rng,
     save_checkpoint,
-    set_generator_state,
     write_config,
 )
 
@@ -154,57 +148,6 @@ def test_checkpoint_with_custom_object_refused(tmp_path):
         load_checkpoint(path)
     assert str(path) in str(err.value) and "safety" in str(err.value)
     assert "damaged" not in str(err.value)
-
-
-def _draws():
-    return (
-        [random.random() for _ in range(3)] + [random.gauss(0, 1)],
-        np.random.rand(3).tolist() + [np.random.standard_normal()],
-        torch.rand(3).tolist() + torch.randn(1).tolist(),
-    )
-
-
-def test_rng_capture_restore_is_exact_through_checkpoint(tmp_path):
-    random.seed(1)
-    np.random.seed(2)
-    torch.manual_seed(3)
-    random.gauss(0, 1)  # leave a cached gaussian in both python and numpy state
-    np.random.standard_normal()
-    path = tmp_path / "rng.pt"
-    save_checkpoint(path, {"rng": capture_rng()})
-    first = _draws()
-    _draws()  # move every stream on so restore has something to undo
-    restore_rng(load_checkpoint(path)["rng"])
-    assert _draws() == first
-
-
-def test_restore_rng_rejects_incomplete_state():
-    with pytest.raises(ValueError, match="numpy"):
-        restore_rng({"python": {}, "torch": torch.get_rng_state()})
-
-
-@pytest.mark.parametrize("make", [np.random.default_rng, lambda s: np.random.Generator(np.random.MT19937(s))])
-def test_generator_state_round_trip_through_checkpoint(tmp_path, make):
-    g = make(123)
-    g.random(5)
-    state = generator_state(g)
-    path = tmp_path / "gen.pt"
-    save_checkpoint(path, {"env0": state})
-    expected = g.random(4).tolist()
-    fresh = make(999)
-    loaded = load_checkpoint(path)["env0"]
-    set_generator_state(fresh, loaded)
-    assert fresh.random(4).tolist() == expected
-    # PCG64's 128-bit ints must come back exactly, not rounded or wrapped.
-    if state["bit_generator"] == "PCG64":
-        assert loaded["state"] == state["state"] and loaded["state"]["state"] > 2**64
-
-
-def test_set_generator_state_rejects_other_bit_generator():
-    pcg = generator_state(np.random.default_rng(0))
-    mt = np.random.Generator(np.random.MT19937(0))
-    with pytest.raises(ValueError, match="PCG64"):
-        set_generator_state(mt, pcg)
 
 
 def test_config_write_read_and_differences(tmp_path):
