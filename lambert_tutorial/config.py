@@ -92,13 +92,13 @@ class PPOConfig:
     entropy_coef: float = 0.01  # paper Table 1: c2
     gamma: float = 0.99  # not given; the usual discount, and MiniGrid's reward already decays with time
     gae_lambda: float = 0.95  # not given; the PPO paper's and rl-starter-files' value
-    epochs: int = 4  # K; not given; rl-starter-files' default
+    epochs: int = 4  # K; not given; rl-starter-files' default (K = 8 reads in half the env steps at twice the cost)
     minibatch_size: int = 144  # B; not given; 8064 / 56: 224 steps per update (docs/ablations.md: 576 stays blind)
     lr: float = 1e-3  # not given; with B = 144 lamBERT reads GoToDoor by ~150k steps, at 3e-4 not (docs/ablations.md)
     adam_eps: float = 1e-5  # CleanRL's PPO value; a larger eps damps early Adam steps
     max_grad_norm: float = 0.5  # not given; rl-starter-files' and CleanRL's value
-    grad_clip: str = "joint"  # joint: one clip over grad(L_ml + L_ppo); ppo: only grad(L_ppo) clipped, grad(L_ml) added
-    warmup_steps: int = 0  # linear lr warmup over this many gradient steps (0: none); post-LN BERTs often need one
+    grad_clip: str = "joint"  # joint: one clip over grad(L_ml + L_ppo), as Algorithm 1 optimises L; ppo: only grad(L_ppo)
+    warmup_steps: int = 0  # linear lr warmup over this many gradient steps; 1,000 delayed reading (docs/ablations.md)
     norm_adv: bool = True  # advantages normalised per minibatch (CleanRL); scale-free across tasks
 
 
