@@ -97,7 +97,7 @@ class PPOConfig:
     lr: float = 1e-3  # not given; with B = 144 lamBERT reads GoToDoor by ~150k steps, at 3e-4 not (docs/ablations.md)
     adam_eps: float = 1e-5  # CleanRL's PPO value; a larger eps damps early Adam steps
     max_grad_norm: float = 0.5  # not given; rl-starter-files' and CleanRL's value
-    grad_clip: str = "joint"  # joint: one clip over grad(L_ml + L_ppo), as Algorithm 1 optimises L; ppo: only grad(L_ppo)
+    grad_clip: str = "joint"  # joint: one clip over grad(L_ml + L_ppo), as Algorithm 1 takes L; ppo: grad(L_ppo) alone
     warmup_steps: int = 0  # linear lr warmup over this many gradient steps; 1,000 delayed reading (docs/ablations.md)
     norm_adv: bool = True  # advantages normalised per minibatch (CleanRL); scale-free across tasks
 
