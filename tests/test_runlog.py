@@ -1,6 +1,5 @@
 """Tests for lambert_tutorial.runlog: CSV log, atomic checkpoints, config."""
 
-
 import pytest
 import torch
 
