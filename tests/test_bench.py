@@ -1,6 +1,7 @@
 import json
 
-from lambert_tutorial.bench import run_bench, summary, table
+from lambert_tutorial.bench import run_bench, table
+from lambert_tutorial.bench_kernels import summary
 
 
 def test_summary_is_median_min_max():

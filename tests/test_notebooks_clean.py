@@ -70,3 +70,31 @@ def test_no_function_is_defined_in_two_notebooks():
         for name in {m for c in code_cells(path) for m in re.findall(r"^\s*def (\w+)\(", source(c), flags=re.M)}:
             defined.setdefault(name, []).append(path.name)
     assert {n: p for n, p in defined.items() if len(p) > 1} == {}
+
+
+def markdown_cells(path: Path) -> list[str]:
+    return [source(c) for c in json.loads(path.read_text(encoding="utf-8"))["cells"] if c["cell_type"] == "markdown"]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
+def test_every_notebook_is_a_lesson_with_goals_times_summary_exercises_and_a_next_step(path):
+    cells = markdown_cells(path)
+    header = cells[0]
+    for part in ("**What you will learn**", "**Builds on:**", "**Run time"):
+        assert part in header, f"the first cell of {path.name} lacks {part!r}"
+    run_time = header[header.index("**Run time"):]
+    assert "quick mode" in run_time and "default mode" in run_time, f"{path.name} gives no quick and default times"
+    assert any(c.startswith("## Summary") for c in cells), f"{path.name} has no '## Summary' cell"
+    exercises = next((c for c in cells if c.startswith("## Exercises")), "")
+    count = len(re.findall(r"^\*\*\d+\.", exercises, flags=re.M))
+    assert 3 <= count <= 5, f"{path.name} has {count} numbered exercises, not 3 to 5"
+    assert exercises.count("*Hint:*") == count, f"not every exercise of {path.name} has a hint"
+    assert exercises.count("<summary>Solution</summary>") == count, f"not every exercise of {path.name} has a solution"
+    following = NOTEBOOKS[(NOTEBOOKS.index(path) + 1) % len(NOTEBOOKS)].name
+    assert f"]({following})" in cells[-1], f"the last cell of {path.name} does not link to {following}"
+
+
+def test_the_overview_holds_the_table_of_times():
+    table = next(c for c in markdown_cells(NOTEBOOKS[0]) if c.startswith("## How long each notebook takes"))
+    assert "| notebook | quick mode | default (shipped results) | train yourself, 2 cores | train yourself, GPU |" in table
+    assert all(f"| {p.stem} |" in table for p in NOTEBOOKS), "a notebook is missing from the table of times"
