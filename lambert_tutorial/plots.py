@@ -10,6 +10,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 
 from lambert_tutorial.config import MODELS, SETTINGS
 from lambert_tutorial.envs import VERB_PHRASES
@@ -95,7 +96,12 @@ def _curve_panel(ax: Axes, runs: Mapping[str, list[Curve]] | None, band: float) 
         (line,) = ax.plot(grid, mean, color=color, label=_seeds_label(model, len(runs[model])))
         ax.fill_between(grid, mean - band * std, mean + band * std, color=line.get_color(), alpha=0.25,
                         linewidth=0)
-    ax.legend(loc="lower right")
+    ax.legend(loc="best")  # curves may end high or low: let matplotlib find the emptiest corner
+
+
+def thousands(x: float, _pos: object = None) -> str:
+    """An env-step tick as '400k': six-digit labels run into each other on a 5-inch panel."""
+    return f"{x / 1000:g}k" if abs(x) >= 1000 else f"{x:g}"  # an empty panel keeps its 0..1 axis plain
 
 
 def _chance_line(ax: Axes, level: float | None) -> None:
@@ -115,6 +121,7 @@ def reward_curves(curves: Mapping[str, Mapping[str, list[Curve]]], band: float =
         _curve_panel(ax, curves.get(setting), band)
         ax.set_title(SETTING_TITLES[setting])
         ax.set_xlabel("env steps")
+        ax.xaxis.set_major_formatter(FuncFormatter(thousands))
         ax.set_ylabel("return")
         ax.set_ylim(0, 1)  # MiniGrid rewards lie in [0, 1]; a fixed axis keeps panels comparable
     return stamp(fig, stamp_text)
@@ -155,7 +162,8 @@ def reward_per_mission(results: Mapping[str, list[Mapping[str, float]]], band: f
             ax.hlines(chance[phrase], i - 0.45, i + 0.45, color="0.2", linestyle="--", linewidth=1.2, zorder=3,
                       label="random policy" if i == 0 else None)
     ax.set_xticks(x, [f'"{p}"' for p in phrases])
-    ax.legend(loc="upper right")
+    # below the axes: bars near 1.0 leave no free corner inside
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(models) + 1, frameon=False)
     return stamp(fig, stamp_text)
 
 

@@ -22,6 +22,7 @@ from lambert_tutorial.plots import (
     reward_curves,
     reward_per_mission,
     save_figure,
+    thousands,
 )
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -113,6 +114,8 @@ def test_reward_curves_panels_lines_and_legends(curves):
     for ax in axes:
         assert ax.get_ylim() == (0.0, 1.0)
         assert ax.get_xlabel() == "env steps" and ax.get_ylabel() == "return"
+        assert ax.xaxis.get_major_formatter()(400_000, 0) == "400k"  # six-digit ticks would run together
+    assert thousands(0) == "0" and thousands(1_200_000) == "1200k" and thousands(12_500) == "12.5k" and thousands(0.2) == "0.2"
 
 
 def test_reward_curves_colors_and_shaded_bands(curves):
