@@ -14,8 +14,12 @@ ASSERT_LINE = re.compile(r"^\s*assert\b", re.MULTILINE)
 EXECUTE = "execute it top to bottom: LAMBERT_QUICK=1 jupyter nbconvert --to notebook --execute --inplace"
 
 
+def cells_of_type(path: Path, cell_type: str) -> list[dict]:
+    return [c for c in json.loads(path.read_text(encoding="utf-8"))["cells"] if c["cell_type"] == cell_type]
+
+
 def code_cells(path: Path) -> list[dict]:
-    return [c for c in json.loads(path.read_text(encoding="utf-8"))["cells"] if c["cell_type"] == "code"]
+    return cells_of_type(path, "code")
 
 
 def source(cell: dict) -> str:
@@ -73,7 +77,7 @@ def test_no_function_is_defined_in_two_notebooks():
 
 
 def markdown_cells(path: Path) -> list[str]:
-    return [source(c) for c in json.loads(path.read_text(encoding="utf-8"))["cells"] if c["cell_type"] == "markdown"]
+    return [source(c) for c in cells_of_type(path, "markdown")]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)

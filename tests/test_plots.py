@@ -115,7 +115,7 @@ def test_reward_curves_panels_lines_and_legends(curves):
         assert ax.get_ylim() == (0.0, 1.0)
         assert ax.get_xlabel() == "env steps" and ax.get_ylabel() == "return"
         assert ax.xaxis.get_major_formatter()(400_000, 0) == "400k"  # six-digit ticks would run together
-    assert thousands(0) == "0" and thousands(1_200_000) == "1200k" and thousands(12_500) == "12.5k" and thousands(0.2) == "0.2"
+    assert [thousands(x) for x in (0, 0.2, 12_500, 1_200_000)] == ["0", "0.2", "12.5k", "1200k"]
 
 
 def test_reward_curves_colors_and_shaded_bands(curves):
