@@ -36,7 +36,7 @@ class Parameters:
     def describe(self) -> str:
         if self.quick:
             return (f"quick mode: the quick preset (2 tiny updates per run: the machinery, not learning), "
-                    f"trained in the temporary directory {self.runs}")
+                    "trained in a fresh temporary directory (P.runs), removed when the kernel exits")
         verb = "training (or resuming)" if self.trains else "reading the shipped runs"
         return f"{verb}: preset {self.preset!r}, seeds {self.seeds}, runs under {self.where}"
 

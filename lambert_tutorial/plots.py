@@ -74,12 +74,12 @@ def _seeds_label(model: str, n: int) -> str:
 
 
 def _no_runs(ax: Axes) -> None:
-    """Mark an empty panel so a missing setting is not mistaken for zero reward."""
+    """Mark an empty panel so missing runs are not mistaken for zero reward."""
     ax.text(0.5, 0.5, "no runs", ha="center", va="center", transform=ax.transAxes)
 
 
 def _curve_panel(ax: Axes, runs: Mapping[str, list[Curve]] | None, band: float) -> None:
-    """One setting: a mean line and a ± band·σ shade per model."""
+    """One panel: a mean line and a ± band·σ shade per model."""
     runs = {m: seeds for m, seeds in (runs or {}).items() if seeds}
     if not runs:
         _no_runs(ax)
@@ -110,21 +110,32 @@ def _chance_line(ax: Axes, level: float | None) -> None:
         ax.axhline(level, color="0.4", linestyle="--", linewidth=1, label=f"random policy ({level:.2f})")
 
 
-def reward_curves(curves: Mapping[str, Mapping[str, list[Curve]]], band: float = 0.5,
-                  chance: Mapping[str, float] | None = None, stamp_text: str | None = None) -> Figure:
-    """Fig. 3: mean return vs env steps per setting, shaded mean ± band·σ over seeds; `chance[setting]`, the
-    random policy's return, dashed; `stamp_text` (e.g. 'not trained') across the figure."""
-    fig = Figure(figsize=(15, 4.2), layout="constrained")
-    axes = fig.subplots(1, len(SETTINGS))
-    for ax, setting in zip(axes, SETTINGS):
-        _chance_line(ax, (chance or {}).get(setting))
-        _curve_panel(ax, curves.get(setting), band)
-        ax.set_title(SETTING_TITLES[setting])
+def curve_panels(panels: Mapping[str, Mapping[str, list[Curve]] | None], band: float = 0.5,
+                 chance: Mapping[str, float] | None = None, ylabel: str = "return",
+                 ylim: tuple[float, float] | None = (0, 1), stamp_text: str | None = None) -> Figure:
+    """One panel per entry of `panels` (title -> model -> one curve per seed) against env steps: a mean line and
+    a shaded mean ± band·σ over seeds per model; `chance[title]`, the random policy's level, dashed."""
+    fig = Figure(figsize=(5 * len(panels), 4.2), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(panels)))
+    for ax, (title, runs) in zip(axes, panels.items()):
+        _chance_line(ax, (chance or {}).get(title))
+        _curve_panel(ax, runs, band)
+        ax.set_title(title)
         ax.set_xlabel("env steps")
         ax.xaxis.set_major_formatter(FuncFormatter(thousands))
-        ax.set_ylabel("return")
-        ax.set_ylim(0, 1)  # MiniGrid rewards lie in [0, 1]; a fixed axis keeps panels comparable
+        ax.set_ylabel(ylabel)
+        if ylim is not None:
+            ax.set_ylim(*ylim)  # MiniGrid rewards lie in [0, 1]; a fixed axis keeps panels comparable
     return stamp(fig, stamp_text)
+
+
+def reward_curves(curves: Mapping[str, Mapping[str, list[Curve]]], band: float = 0.5,
+                  chance: Mapping[str, float] | None = None, stamp_text: str | None = None) -> Figure:
+    """Fig. 4: one panel per setting (a)-(c), mean return vs env steps, shaded mean ± band·σ over seeds;
+    `chance[setting]`, the random policy's return, dashed; `stamp_text` (e.g. 'not trained') across the figure."""
+    return curve_panels({SETTING_TITLES[s]: curves.get(s) for s in SETTINGS}, band,
+                        chance={SETTING_TITLES[s]: level for s, level in (chance or {}).items()},
+                        stamp_text=stamp_text)
 
 
 def _phrase_stats(seeds: list[Mapping[str, float]], phrases: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:

@@ -11,7 +11,7 @@ import numpy as np
 
 from lambert_tutorial.attention_plots import attention_figure
 from lambert_tutorial.config import SETTINGS, from_dict, to_dict
-from lambert_tutorial.envs import FETCH, GOTO_DOOR, verb_phrase
+from lambert_tutorial.envs import FETCH, GOTO_DOOR, task_name, verb_phrase
 from lambert_tutorial.evaluate import random_policy_return
 from lambert_tutorial.experiments import env_missions
 from lambert_tutorial.recording import load_model, record_episode
@@ -31,16 +31,20 @@ def seed_dirs(runs: Path, setting: str) -> dict[str, list[Path]]:
     return found
 
 
-def read_curve(run: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(env steps, mean return) of one run, updates without a finished episode left out."""
+def read_curve(run: Path, column: str = "return_mean") -> tuple[np.ndarray, np.ndarray]:
+    """(env steps, `column`) of one run's log.csv: by default the mean return; updates where the column is empty
+    (no finished episode, or a loss the model does not have) left out."""
     with open(run / "log.csv", newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["return_mean"] not in ("", None)]
-    return np.array([float(r["step"]) for r in rows]), np.array([float(r["return_mean"]) for r in rows])
+        rows = [r for r in csv.DictReader(f) if r.get(column) not in ("", None)]
+    return np.array([float(r["step"]) for r in rows]), np.array([float(r[column]) for r in rows])
 
 
-def load_curves(runs: Path, settings=("scratch", "multitask", "transfer")) -> RunCurves:
-    """curves[setting][model] = one (steps, returns) per seed."""
-    return {s: {m: [read_curve(d) for d in dirs] for m, dirs in seed_dirs(runs, s).items()} for s in settings}
+def load_curves(runs: Path, settings=("scratch", "multitask", "transfer"), column: str = "return_mean") -> RunCurves:
+    """curves[setting][model] = one (steps, `column`) per seed; models that never log the column left out."""
+    curves = {s: {m: [read_curve(d, column) for d in dirs] for m, dirs in seed_dirs(runs, s).items()}
+              for s in settings}
+    return {s: {m: seeds for m, seeds in models.items() if any(len(steps) for steps, _ in seeds)}
+            for s, models in curves.items()}
 
 
 def load_per_mission(runs: Path, setting: str = "multitask") -> dict[str, list[dict[str, float]]]:
@@ -76,6 +80,7 @@ class FigureContext(NamedTuple):
     """What the reward figures draw besides the runs: chance levels, and a stamp for untrained runs."""
 
     chance: dict[str, float]  # setting -> the random policy's return (the mean over its tasks)
+    task_chance: dict[str, float]  # task name (e.g. "Fetch-5x5-N2") -> the random policy's return
     phrase_chance: dict[str, float]  # verb phrase of the multitask tasks -> its task's random-policy return
     stamp_text: str | None  # NOT_TRAINED when any run is of the quick preset
 
@@ -90,15 +95,16 @@ def figure_context(runs: Path) -> FigureContext:
         cfg = from_dict(read_config(run))
         configs.setdefault(cfg.setting, cfg)  # one config per setting gives its tasks
         quick |= cfg.preset == "quick"
-    chance, phrase_chance = {}, {}
+    chance, task_chance, phrase_chance = {}, {}, {}
     for setting in SETTINGS:
         if setting in configs:
             returns = {env_id: random_policy_return(env_id) for env_id in configs[setting].env_ids}
             chance[setting] = float(np.mean(list(returns.values())))
+            task_chance |= {task_name(env_id): level for env_id, level in returns.items()}
             if setting == "multitask":
                 phrase_chance = {verb_phrase(m): level for env_id, level in returns.items()
                                  for m in env_missions(env_id)}
-    return FigureContext(chance, phrase_chance, NOT_TRAINED if quick else None)
+    return FigureContext(chance, task_chance, phrase_chance, NOT_TRAINED if quick else None)
 
 
 def make_figures(runs: Path, out: Path) -> list[Path]:

@@ -15,6 +15,7 @@ import torch
 from lambert_tutorial.cli import build_parser, main
 from lambert_tutorial.config import quick
 from lambert_tutorial.experiments import train
+from lambert_tutorial.results import figure_context
 
 
 def read_log(run: Path) -> list[dict]:
@@ -125,6 +126,11 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert json.loads((run / "per_mission.json").read_text())["per_task"].keys() == {"GoToObject-6x6-N2"}
     assert main(["figures", "--runs", str(tmp_path), "--out", str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "reward_curves.png").exists()
+    context = figure_context(tmp_path)  # the chance levels those figures drew: one per task, measured
+    multitask = [context.task_chance[task] for task in ("Fetch-5x5-N2", "GoToDoor-5x5")]
+    assert set(context.task_chance) == {"GoToObject-6x6-N2", "Fetch-5x5-N2", "GoToDoor-5x5"}
+    assert context.chance["multitask"] == pytest.approx(sum(multitask) / 2) and 0 < min(multitask) < max(multitask) < 1
+    assert context.stamp_text == "not trained"
 
 
 def test_set_changes_any_config_field_and_config_json_records_it(tmp_path):

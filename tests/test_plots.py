@@ -18,6 +18,7 @@ from lambert_tutorial.plots import (
     MODEL_LABELS,
     MODELS,
     VERB_PHRASES,
+    curve_panels,
     mean_band,
     reward_curves,
     reward_per_mission,
@@ -155,6 +156,17 @@ def test_reward_curves_draw_the_random_policy_dashed_and_stamp_untrained_runs(cu
     assert "not trained" in [t.get_text() for t in fig.texts]
     assert not reward_curves(curves).texts  # a trained run's figure carries no stamp
 
+
+
+def test_curve_panels_give_each_entry_its_panel_its_chance_line_and_an_open_axis_on_request(curves):
+    panels = {"Fetch": curves["scratch"], "GoToDoor": curves["multitask"],
+              "loss": {"lambert": curves["scratch"]["lambert"]}}
+    fig = curve_panels(panels, chance={"GoToDoor": 0.06}, ylim=None)
+    assert [ax.get_title() for ax in fig.axes] == ["Fetch", "GoToDoor", "loss"]
+    dashed = [[line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() == "--"] for ax in fig.axes]
+    assert dashed == [[], [0.06], []]
+    assert fig.axes[2].get_ylim() != (0, 1)  # ylim=None: the axis follows the data (a loss is not in [0, 1])
+    assert curve_panels(panels).axes[2].get_ylim() == (0, 1)
 
 # --- reward_per_mission ------------------------------------------------------------------------
 

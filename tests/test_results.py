@@ -3,7 +3,7 @@ import json
 import numpy as np
 
 from lambert_tutorial.cli import main
-from lambert_tutorial.results import first_step_reaching, load_curves, smoothed_curve
+from lambert_tutorial.results import first_step_reaching, load_curves, read_curve, smoothed_curve
 from lambert_tutorial.runlog import RunLog
 
 
@@ -25,6 +25,22 @@ def test_curves_skip_updates_without_episodes_and_smooth_over_a_window(tmp_path)
     curves = load_curves(tmp_path)
     assert list(curves["scratch"]) == ["cnn-gru"] and curves["multitask"] == {}
 
+
+
+def test_any_column_reads_as_a_curve_and_models_that_never_log_it_are_left_out(tmp_path):
+    lambert = tmp_path / "multitask" / "lambert" / "seed0"
+    log = RunLog(lambert / "log.csv", ["update", "step", "return_mean", "loss_mask"])
+    for i, loss in enumerate([0.9, None, 0.2], start=1):
+        log.append({"update": i, "step": 100 * i, "return_mean": 0.1, **({} if loss is None else {"loss_mask": loss})})
+    noml = tmp_path / "multitask" / "lambert-noml" / "seed0"
+    log = RunLog(noml / "log.csv", ["update", "step", "return_mean", "loss_mask"])
+    log.append({"update": 1, "step": 100, "return_mean": 0.1})
+    steps, loss = read_curve(lambert, "loss_mask")
+    np.testing.assert_array_equal(steps, [100, 300])
+    np.testing.assert_allclose(loss, [0.9, 0.2])
+    assert len(read_curve(noml, "loss_mask")[0]) == 0
+    assert list(load_curves(tmp_path, ("multitask",), column="loss_mask")["multitask"]) == ["lambert"]
+    assert list(load_curves(tmp_path, ("multitask",))["multitask"]) == ["lambert", "lambert-noml"]
 
 def test_summarize_prints_the_first_step_at_the_level(tmp_path, capsys):
     run = fake_run(tmp_path, [0.1, 0.5, 0.9, 0.9])
