@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                 "lambert-tutorial figures --runs runs --out runs/figures", cmd_figures)
     p.add_argument("--runs", type=existing_dir, required=True, help="the --out of train / reproduce")
     p.add_argument("--out", type=writable_dir, required=True, help="directory for the figures")
+    p.add_argument("--include-unfinished", action="store_true",
+                   help="draw the curves of runs still training too (by default only finished runs are drawn)")
 
     p = command(commands, "summarize", "a run's smoothed return curve and when it first reaches a level",
                 "lambert-tutorial summarize --run runs/scratch/cnn-gru/seed0 --level 0.8", cmd_summarize)

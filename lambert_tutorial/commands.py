@@ -88,10 +88,14 @@ def cmd_visualize(args: argparse.Namespace) -> int:
 
 
 def cmd_figures(args: argparse.Namespace) -> int:
-    from lambert_tutorial.results import make_figures
+    from lambert_tutorial.results import make_figures, unfinished_runs
 
-    for path in make_figures(args.runs, args.out):
+    for path in make_figures(args.runs, args.out, include_unfinished=args.include_unfinished):
         print(f"wrote {path}")
+    unfinished = unfinished_runs(args.runs)
+    if unfinished and not args.include_unfinished:
+        names = ", ".join(str(run.relative_to(args.runs)) for run in unfinished)
+        print(f"left out {len(unfinished)} unfinished run(s) from the curves: {names} (--include-unfinished draws them)")
     return 0
 
 

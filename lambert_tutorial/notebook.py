@@ -16,7 +16,7 @@ from lambert_tutorial.config import MODELS, preset_config
 from lambert_tutorial.envs import task_name
 from lambert_tutorial.experiments import run_dir, train
 from lambert_tutorial.plots import MODEL_COLORS, MODEL_LABELS
-from lambert_tutorial.runlog import load_final
+from lambert_tutorial.runlog import is_finished
 
 REPO = Path(__file__).resolve().parents[1]  # the repository root of a source checkout
 SHIPPED = REPO / "results" / "small"  # the runs this project trained and ships
@@ -35,7 +35,7 @@ class Parameters:
 
     def describe(self) -> str:
         if self.quick:
-            return (f"quick mode: the quick preset (2 tiny updates per run: the machinery, not learning), "
+            return ("quick mode: the quick preset (2 tiny updates per run: the machinery, not learning), "
                     "trained in a fresh temporary directory (P.runs), removed when the kernel exits")
         verb = "training (or resuming)" if self.trains else "reading the shipped runs"
         return f"{verb}: preset {self.preset!r}, seeds {self.seeds}, runs under {self.where}"
@@ -153,7 +153,4 @@ def runs_are_complete(params: Parameters, setting: str, models=MODELS) -> bool:
 def finished_run(runs: Path, setting: str, model: str, seed: int = 0) -> Path | None:
     """The run's directory if it has trained to its end (as its checkpoint or shipped weights record), else None."""
     run = run_dir(runs, setting, model, seed)
-    try:
-        return run if load_final(run)["complete"] else None
-    except FileNotFoundError:
-        return None
+    return run if is_finished(run) else None

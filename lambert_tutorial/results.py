@@ -14,18 +14,31 @@ from lambert_tutorial.config import SETTINGS, from_dict, to_dict
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, task_name, verb_phrase
 from lambert_tutorial.evaluate import random_policy_return
 from lambert_tutorial.experiments import env_missions
+from lambert_tutorial.plots import (
+    NOT_TRAINED,
+    reward_curves,
+    reward_per_mission,
+    save_figure,
+)
 from lambert_tutorial.recording import load_model, record_episode
-from lambert_tutorial.plots import NOT_TRAINED, reward_curves, reward_per_mission, save_figure
-from lambert_tutorial.runlog import CHECKPOINT_NAME, WEIGHTS_NAME, config_differences, flatten_config, read_config
+from lambert_tutorial.runlog import (
+    CHECKPOINT_NAME,
+    WEIGHTS_NAME,
+    config_differences,
+    flatten_config,
+    is_finished,
+    read_config,
+)
 
 RunCurves = dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]]
 
 
-def seed_dirs(runs: Path, setting: str) -> dict[str, list[Path]]:
-    """model -> its seed directories under RUNS/<setting>/."""
+def seed_dirs(runs: Path, setting: str, finished_only: bool = False) -> dict[str, list[Path]]:
+    """model -> its seed directories under RUNS/<setting>/ (with `finished_only`, those trained to their end)."""
     found: dict[str, list[Path]] = {}
     for model_dir in sorted((Path(runs) / setting).glob("*")):
-        seeds = sorted(d for d in model_dir.glob("seed*") if (d / "log.csv").exists())
+        seeds = sorted(d for d in model_dir.glob("seed*")
+                       if (d / "log.csv").exists() and (not finished_only or is_finished(d)))
         if seeds:
             found[model_dir.name] = seeds
     return found
@@ -39,9 +52,10 @@ def read_curve(run: Path, column: str = "return_mean") -> tuple[np.ndarray, np.n
     return np.array([float(r["step"]) for r in rows]), np.array([float(r[column]) for r in rows])
 
 
-def load_curves(runs: Path, settings=("scratch", "multitask", "transfer"), column: str = "return_mean") -> RunCurves:
+def load_curves(runs: Path, settings=SETTINGS, column: str = "return_mean",
+                finished_only: bool = False) -> RunCurves:
     """curves[setting][model] = one (steps, `column`) per seed; models that never log the column left out."""
-    curves = {s: {m: [read_curve(d, column) for d in dirs] for m, dirs in seed_dirs(runs, s).items()}
+    curves = {s: {m: [read_curve(d, column) for d in dirs] for m, dirs in seed_dirs(runs, s, finished_only).items()}
               for s in settings}
     return {s: {m: seeds for m, seeds in models.items() if any(len(steps) for steps, _ in seeds)}
             for s, models in curves.items()}
@@ -107,14 +121,20 @@ def figure_context(runs: Path) -> FigureContext:
     return FigureContext(chance, task_chance, phrase_chance, NOT_TRAINED if quick else None)
 
 
-def make_figures(runs: Path, out: Path) -> list[Path]:
+def unfinished_runs(runs: Path) -> list[Path]:
+    """The run directories under RUNS that have not trained to their end yet."""
+    return [d for s in SETTINGS for dirs in seed_dirs(runs, s).values() for d in dirs if not is_finished(d)]
+
+
+def make_figures(runs: Path, out: Path, include_unfinished: bool = False) -> list[Path]:
     """reward_curves.png, reward_per_mission.png and, given a multitask lamBERT run, the attention figures;
-    runs of the quick preset are stamped 'not trained'."""
+    runs of the quick preset are stamped 'not trained'. The curves are of finished runs unless
+    `include_unfinished`: a mean over seeds cut at a run still training would read as the model's result."""
     runs, out = Path(runs), Path(out)
     if not runs.is_dir():
         raise FileNotFoundError(f"runs directory {runs} does not exist")
     context = figure_context(runs)
-    curves = {s: c for s, c in load_curves(runs).items() if c}
+    curves = {s: c for s, c in load_curves(runs, finished_only=not include_unfinished).items() if c}
     written = [save_figure(reward_curves(curves, chance=context.chance, stamp_text=context.stamp_text),
                            out / "reward_curves.png")]
     written.append(save_figure(reward_per_mission(load_per_mission(runs), chance=context.phrase_chance,

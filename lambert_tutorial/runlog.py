@@ -157,6 +157,14 @@ def load_final(run: Path) -> dict:
                             "runs/multitask/lambert/seed0)")
 
 
+def is_finished(run: Path) -> bool:
+    """The run has trained to its end, as its checkpoint or shipped weights record."""
+    try:
+        return bool(load_final(run)["complete"])
+    except FileNotFoundError:
+        return False
+
+
 def keep_final_weights(run: Path) -> Path:
     """Replace a finished run's checkpoint.pt by weights.pt, its final weights only (optimizer, RNG, envs dropped)."""
     run = Path(run)

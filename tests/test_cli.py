@@ -15,7 +15,8 @@ import torch
 from lambert_tutorial.cli import build_parser, main
 from lambert_tutorial.config import quick
 from lambert_tutorial.experiments import train
-from lambert_tutorial.results import figure_context
+from lambert_tutorial.results import figure_context, load_curves
+from lambert_tutorial.runlog import load_checkpoint, save_checkpoint
 
 
 def read_log(run: Path) -> list[dict]:
@@ -124,8 +125,15 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert main(["evaluate", "--run", str(run), "--episodes", "4"]) == 0
     assert "'go to the'" in capsys.readouterr().out
     assert json.loads((run / "per_mission.json").read_text())["per_task"].keys() == {"GoToObject-6x6-N2"}
+    still_training = tmp_path / "multitask" / "lambert-noml" / "seed0"
+    save_checkpoint(still_training / "checkpoint.pt",
+                    load_checkpoint(still_training / "checkpoint.pt") | {"complete": False})
+    capsys.readouterr()
     assert main(["figures", "--runs", str(tmp_path), "--out", str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "reward_curves.png").exists()
+    assert "left out 1 unfinished run(s) from the curves: multitask/lambert-noml/seed0" in capsys.readouterr().out
+    assert "lambert-noml" not in load_curves(tmp_path, finished_only=True)["multitask"]
+    assert "lambert-noml" in load_curves(tmp_path)["multitask"]
     context = figure_context(tmp_path)  # the chance levels those figures drew: one per task, measured
     multitask = [context.task_chance[task] for task in ("Fetch-5x5-N2", "GoToDoor-5x5")]
     assert set(context.task_chance) == {"GoToObject-6x6-N2", "Fetch-5x5-N2", "GoToDoor-5x5"}
