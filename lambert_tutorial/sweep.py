@@ -139,7 +139,9 @@ def sweep(preset: str, out: Path, seeds=SEEDS, models=MODELS, settings=SWEEP_ORD
     bar = tqdm(total=len(plan), unit="run", desc=f"sweep ({jobs} jobs x {threads} threads)", disable=not progress)
     outcomes = Outcomes(plan, out, bar)
     pending, running = list(plan), {}
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+    # A fresh worker per run: nothing of one run's process (allocator state, thread pools) carries into the next.
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                             max_tasks_per_child=1) as pool:
         while pending or running:
             for job in list(pending):
                 if outcomes.blocked(job):
