@@ -16,7 +16,7 @@ from lambert_tutorial.envs import N_ACTIONS, Episode, EpisodeTracker, make_vecto
 from lambert_tutorial.grounding import color_word_sensitivity
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlog import load_final, read_config, write_json
-from lambert_tutorial.runtime import resolve_device, seed_everything
+from lambert_tutorial.runtime import resolve_device, seed_everything, subnormals_flushed
 from lambert_tutorial.tokenizer import Tokenizer
 
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes are seeded apart from the training ones
@@ -99,7 +99,7 @@ def evaluate(run: Path, episodes: int, device: str = "auto") -> dict:
     dev = resolve_device(device)
     cfg, agent, tokenizer = load_run(run, dev)
     seed_everything(cfg.seed + EVAL_SEED_OFFSET)
-    with torch.inference_mode():
+    with torch.inference_mode(), subnormals_flushed():
         true = play_episodes(cfg, agent, tokenizer, episodes, dev)
         false = play_episodes(cfg, agent, tokenizer, episodes, dev, counterfactual=True)
     result = summarize(true, false, cfg.env_ids)

@@ -26,7 +26,8 @@ from lambert_tutorial.runlog import (
     CHECKPOINT_NAME, HISTORY_NAME, WEIGHTS_NAME, RunLog, config_differences, load_checkpoint, read_config, save_checkpoint,
     write_config, write_json,
 )
-from lambert_tutorial.runtime import machine, resolve_device, resolve_precision, seed_everything, use_env_processes
+from lambert_tutorial.runtime import (machine, resolve_device, resolve_precision, seed_everything, subnormals_flushed,
+                                     use_env_processes)
 from lambert_tutorial.tensorboard_log import TensorBoardLog, require_tensorboard
 from lambert_tutorial.tokenizer import Tokenizer
 
@@ -131,10 +132,10 @@ def prepare(cfg: ExperimentConfig, out: Path, run: Path) -> tuple[bool, Path | N
 class History:
     """RUN/history.json: one entry per stretch of training (a run may resume on another machine), kept current."""
 
-    def __init__(self, run: Path, step: int, device: str, command: str):
+    def __init__(self, run: Path, step: int, device: str, command: str, subnormals_flushed: bool):
         self.path = run / HISTORY_NAME
         self.stretches = json.loads(self.path.read_text())["stretches"] if self.path.exists() else []
-        self.entry = {**machine(), "device": device, "command": command,
+        self.entry = {**machine(), "device": device, "command": command, "subnormals_flushed": subnormals_flushed,
                       "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "from_step": step, "to_step": step,
                       "wall_s": 0.0}
 
@@ -190,7 +191,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
     device = resolve_device(cfg.device)
     generator = seed_everything(cfg.seed)
     prepare(cfg, out, run)
-    with RunLock(run):
+    with RunLock(run), subnormals_flushed() as flushed:  # flushed: faster, same learning (runtime.py)
         resuming, source = prepare(cfg, out, run)  # again: another train may have written here before we locked
         state = load_checkpoint(ckpt_path) if resuming else None
         total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)  # whole updates only
@@ -225,9 +226,8 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         write_config(run, to_dict(cfg))  # a resumed run records its new total_steps or device
         command = command or (f"lambert_tutorial.experiments.train({cfg.setting}, {cfg.model.name}, seed {cfg.seed}, "
                               f"preset {cfg.preset}, out {out})")
-        history = History(run, n_updates * cfg.steps_per_update, str(device), command)
-
         # --- train ---
+        history = History(run, n_updates * cfg.steps_per_update, str(device), command, flushed)
         bar = tqdm(total=total_updates * cfg.steps_per_update, initial=n_updates * cfg.steps_per_update,
                    unit="step", disable=not progress, desc=f"{cfg.setting}/{cfg.model.name}/seed{cfg.seed}",
                    dynamic_ncols=True)

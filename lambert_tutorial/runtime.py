@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import platform
 import random
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,22 @@ def resolve_device(name: str = "auto") -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise ValueError("device 'cuda' requested but torch sees no CUDA GPU")
     return torch.device(name)
+
+
+@contextmanager
+def subnormals_flushed():
+    """Flush subnormal floats (below 1.2e-38) to zero on the CPU inside the block, and stop after it.
+
+    A peaked attention softmax or a critic with tiny gradients makes subnormals, and x86 CPUs compute with them many
+    times slower than with normal floats: some trained networks update 1.5x slower for it. They lie far below the
+    precision float32 losses are computed to, so flushing them leaves learning as it is. Yields whether the CPU
+    supports it.
+    """
+    supported = torch.set_flush_denormal(True)
+    try:
+        yield supported
+    finally:
+        torch.set_flush_denormal(False)
 
 
 PRECISIONS = ("auto", "fp32", "bf16")

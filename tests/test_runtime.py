@@ -1,7 +1,11 @@
+import json
+
 import pytest
 import torch
 
 from lambert_tutorial import runtime
+from lambert_tutorial.config import preset_config
+from lambert_tutorial.experiments import train
 from lambert_tutorial.runtime import resolve_device, resolve_precision, use_env_processes
 
 
@@ -31,3 +35,16 @@ def test_precision_auto_is_bf16_only_for_bert_on_cuda():
     assert resolve_precision("bf16", cpu, "cnn-gru") == "bf16"
     with pytest.raises(ValueError, match="unknown precision 'fp16'; choose auto, fp32, bf16"):
         resolve_precision("fp16", cpu, "lambert")
+
+
+def test_training_flushes_subnormals_while_it_runs_and_says_so_in_its_history(tmp_path):
+    if not torch.set_flush_denormal(False):
+        pytest.skip("this CPU cannot flush subnormals")
+    subnormal = torch.tensor([1e-39])  # below float32's smallest normal, 1.18e-38
+    seen = []
+    run = train(preset_config("quick", "scratch", "cnn-gru", 0), tmp_path, progress=False,
+                on_update=lambda row: seen.append(float(subnormal * 1.0)))
+    assert seen and all(value == 0.0 for value in seen)  # flushed to zero inside training
+    assert float(subnormal * 1.0) > 0.0  # and kept again after it
+    stretches = json.loads((run / "history.json").read_text())["stretches"]
+    assert [s["subnormals_flushed"] for s in stretches] == [True]
