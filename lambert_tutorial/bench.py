@@ -16,9 +16,10 @@ from tqdm.auto import tqdm
 from lambert_tutorial.bench_kernels import bench_lambert_kernels, bench_matmul, kernel_lines, summary, timed
 from lambert_tutorial.config import MODELS, ExperimentConfig, preset_config
 from lambert_tutorial.envs import GOTO_DOOR, N_ACTIONS, make_vector_env
+from lambert_tutorial.evaluate import load_run
 from lambert_tutorial.experiments import train
 from lambert_tutorial.runlog import write_json
-from lambert_tutorial.runtime import machine, resolve_device
+from lambert_tutorial.runtime import machine, resolve_device, subnormals_flushed
 
 
 def bench_vector_env(cfg: ExperimentConfig, repeats: int, steps: int = 100) -> dict[str, dict]:
@@ -100,15 +101,46 @@ def bench_versus_torch_ac(updates: int, rounds: int, device: str) -> dict:
             "ratio_of_medians": mine["env_steps_per_s"]["median"] / statistics.median(theirs)}
 
 
+def bench_subnormals(run: Path | None, repeats: int, batch: int = 256) -> dict | str:
+    """(g) a trained run's model, one forward and backward pass on `batch` observations of its tasks (samples/s):
+    subnormal floats kept, against flushed to zero as training does; and the share of subnormal attention weights."""
+    if run is None:
+        return "skipped: give --subnormals-run RUN, a trained run (an untrained network makes almost none)"
+    cfg, agent, tokenizer = load_run(run, torch.device("cpu"))
+    envs = make_vector_env(cfg.env_ids, batch)
+    obs = envs.reset(seed=cfg.seed)
+    for _ in range(3):  # a few random steps, so that the views are not all first views
+        obs = envs.step(np.random.default_rng(0).integers(0, N_ACTIONS, batch)).obs
+    envs.close()
+    tokens = tokenizer.encode(obs["image"], obs["mission"])
+
+    def step() -> None:
+        agent.zero_grad()
+        out = agent(tokens)
+        (out.logits.log_softmax(-1).sum() + out.value.sum()).backward()
+
+    with torch.no_grad():  # where they come from: attention weights so small that they fall below float32's normals
+        weights = torch.cat([a.flatten() for a in agent(tokens, need_weights=True).attentions or [torch.zeros(1)]])
+    share = float(((weights != 0) & (weights < torch.finfo(torch.float32).tiny)).float().mean())
+    kept, flushed = [], []
+    for _ in range(repeats):  # alternating, so that a slower stretch of the machine hits both alike
+        kept += timed(step, 1, batch)
+        with subnormals_flushed():
+            flushed += timed(step, 1, batch)
+    return {"run": str(run), "subnormal_attention_share": share, "kept": summary(kept), "flushed": summary(flushed),
+            "ratio_of_medians": statistics.median(flushed) / statistics.median(kept)}
+
+
 def has_torch_ac() -> bool:
     return importlib.util.find_spec("torch_ac") is not None
 
 
-STAGES = ("matmul_gflops", "lambert", "vector_env_steps_per_s", "end_to_end", "versus_torch_ac", "jobs")
+STAGES = ("matmul_gflops", "lambert", "vector_env_steps_per_s", "end_to_end", "versus_torch_ac", "jobs", "subnormals")
 
 
 def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: int = 2, repeats: int = 5,
-              rounds: int = 3, print_fn=print, progress: bool = True, only: tuple[str, ...] = STAGES) -> dict:
+              rounds: int = 3, print_fn=print, progress: bool = True, only: tuple[str, ...] = STAGES,
+              subnormals_run: Path | None = None) -> dict:
     """The figures of the benchmark's stages (`only`: a subset); writes `out` (bench.json) and prints a table."""
     dev = resolve_device(device)
     result = {**machine(), "device": str(dev), "preset": preset}
@@ -122,6 +154,7 @@ def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: i
         "versus_torch_ac": lambda: bench_versus_torch_ac(updates, rounds, device) if has_torch_ac() else
         "skipped: torch-ac is not installed (pip install -e '.[bench]')",
         "jobs": lambda: bench_jobs(preset, updates, device),
+        "subnormals": lambda: bench_subnormals(subnormals_run, repeats),
     }
     stages = {name: stage for name, stage in stages.items() if name in only}
     with tqdm(stages.items(), desc="bench", unit="stage", disable=not progress) as bar:
@@ -164,5 +197,13 @@ def table(result: dict) -> list[str]:
                      f"{jobs['one_job_all_threads']:>9,.0f}")
         lines.append(f"{'  ' + str(jobs['threads']) + ' jobs x 1 thread at once, summed':<48} "
                      f"{sum(jobs['jobs_one_thread_each']):>9,.0f}   ratio {jobs['summed_ratio']:.2f}")
+    subnormals = result.get("subnormals")
+    if isinstance(subnormals, str):
+        lines.append(f"subnormals: {subnormals}")
+    elif subnormals is not None:
+        lines.append(f"{subnormals['run']}: {subnormals['subnormal_attention_share']:.2%} of attention weights subnormal")
+        lines.append(row("  forward + backward samples/s, subnormals kept", subnormals["kept"]))
+        lines.append(row("  the same, flushed to zero (as training does)", subnormals["flushed"]) +
+                     f"   ratio {subnormals['ratio_of_medians']:.2f}")
     return lines
 

@@ -96,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=existing_dir, required=True, help="the --out of train / reproduce")
     p.add_argument("--out", type=writable_dir, required=True, help="directory for the figures")
     p.add_argument("--include-unfinished", action="store_true",
-                   help="draw the curves of runs still training too (by default only finished runs are drawn)")
+                   help="draw the curves of runs still training too (default: finished runs only)")
 
     p = command(commands, "summarize", "a run's smoothed return curve and when it first reaches a level",
                 "lambert-tutorial summarize --run runs/scratch/cnn-gru/seed0 --level 0.8", cmd_summarize)
@@ -124,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="+", choices=STAGES, default=list(STAGES), metavar="STAGE",
                    help=f"run only these stages ({', '.join(STAGES)}); 'jobs' times 1 training run "
                         "with every thread against one run per thread at once")
+    p.add_argument("--subnormals-run", type=existing_dir, metavar="RUN",
+                   help="for the 'subnormals' stage: a trained run whose model is timed with subnormals kept and "
+                        "flushed, e.g. results/small/transfer/lambert-noml/seed1")
     add_common(p)
 
     p = command(commands, "demo", "tokenize a real MiniGrid observation and run the three agents on it (seconds)",

@@ -133,7 +133,8 @@ def cmd_claims(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from lambert_tutorial.bench import run_bench
 
-    run_bench(args.out, args.device, args.preset, args.updates, args.repeats, args.rounds, only=tuple(args.only))
+    run_bench(args.out, args.device, args.preset, args.updates, args.repeats, args.rounds, only=tuple(args.only),
+              subnormals_run=args.subnormals_run)
     print(f"wrote {args.out}")
     return 0
 

@@ -2,6 +2,8 @@ import json
 
 from lambert_tutorial.bench import run_bench, table
 from lambert_tutorial.bench_kernels import summary
+from lambert_tutorial.config import preset_config
+from lambert_tutorial.experiments import train
 
 
 def test_summary_is_median_min_max():
@@ -32,6 +34,7 @@ def test_bench_runs_on_the_quick_preset_and_writes_json(tmp_path, monkeypatch):
     jobs = saved["jobs"]  # one training run with every thread against one per thread at once
     assert len(jobs["jobs_one_thread_each"]) == jobs["threads"] == saved["threads"]
     assert jobs["summed_ratio"] == sum(jobs["jobs_one_thread_each"]) / jobs["one_job_all_threads"] > 0
+    assert saved["subnormals"].startswith("skipped: give --subnormals-run RUN")  # no trained run was named
     assert lines == table(result) and len(lines) >= 7
 
 
@@ -41,3 +44,15 @@ def test_bench_only_runs_the_stages_asked_for(tmp_path):
                        progress=False, only=("matmul_gflops",))
     assert "matmul_gflops" in result and "lambert" not in result and "end_to_end" not in result
     assert len(lines) == 3
+
+
+def test_the_subnormals_stage_times_a_run_with_them_kept_and_flushed(tmp_path):
+    run = train(preset_config("quick", "scratch", "lambert", 0), tmp_path / "runs", progress=False)
+    lines = []
+    result = run_bench(tmp_path / "bench.json", device="cpu", preset="quick", repeats=2, print_fn=lines.append,
+                       progress=False, only=("subnormals",), subnormals_run=run)
+    measured = result["subnormals"]
+    assert measured["kept"]["n"] == measured["flushed"]["n"] == 2 and measured["kept"]["median"] > 0
+    assert measured["ratio_of_medians"] == measured["flushed"]["median"] / measured["kept"]["median"]
+    assert 0.0 <= measured["subnormal_attention_share"] < 1.0
+    assert any(line.startswith(str(run)) and "of attention weights subnormal" in line for line in lines)
