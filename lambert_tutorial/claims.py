@@ -127,10 +127,11 @@ def transfer_claim(root: Path) -> Claim:
     rule = ("holds if each model's mean return over the transfer budget is above its scratch run's over the same "
             "steps, and lamBERT's is the highest, both over the budget and at its end")
     transfer, scratch = seed_dirs(root, "transfer"), seed_dirs(root, "scratch")
-    if not transfer or not reached(transfer, MODELS, budget(transfer)) or not reached(scratch, MODELS,
-                                                                                      budget(transfer)):
-        return missing(claim, rule, "transfer runs of every model and scratch runs as long")
+    if not transfer or not reached(transfer, MODELS, budget(transfer)):
+        return missing(claim, rule, "transfer runs of every model, to the end of their budget")
     end = budget(transfer)
+    if not reached(scratch, MODELS, end):
+        return missing(claim, rule, f"scratch runs of every model, to the transfer budget of {end:,} steps")
     area = {m: [mean_between(d, 0, end) for d in transfer[m]] for m in MODELS}
     base = {m: [mean_between(d, 0, end) for d in scratch[m]] for m in MODELS}
     final = {m: [smoothed_at(d, end) for d in transfer[m]] for m in MODELS}

@@ -156,3 +156,15 @@ def test_the_table_has_a_row_per_claim_and_refuses_a_missing_directory(tmp_path)
     assert "Multitask" in row_of(lines, "600–800k")
     with pytest.raises(FileNotFoundError, match="nowhere"):
         claims_table(tmp_path / "nowhere")
+
+
+def test_transfer_untested_names_what_is_missing_first_the_transfer_runs_then_the_scratch_runs(tmp_path):
+    for model in ("lambert", "lambert-noml"):
+        fake_run(tmp_path, "transfer", model, 0, [0.5] * 25)
+    assert "transfer runs of every model" in claims.transfer_claim(tmp_path).ours  # no CNN+GRU transfer
+    fake_run(tmp_path, "transfer", "cnn-gru", 0, [0.5] * 25)
+    for model in ("lambert", "lambert-noml", "cnn-gru"):
+        fake_run(tmp_path, "scratch", model, 0, [0.3] * 10)  # 10 of the 25 updates the comparison needs
+    c = claims.transfer_claim(tmp_path)
+    assert c.verdict == UNTESTED and c.ours == "runs missing: scratch runs of every model, to the transfer budget " \
+                                               "of 201,600 steps"
