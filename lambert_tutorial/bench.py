@@ -108,9 +108,9 @@ def bench_subnormals(run: Path | None, repeats: int, batch: int = 256) -> dict |
         return "skipped: give --subnormals-run RUN, a trained run (an untrained network makes almost none)"
     cfg, agent, tokenizer = load_run(run, torch.device("cpu"))
     envs = make_vector_env(cfg.env_ids, batch)
-    obs = envs.reset(seed=cfg.seed)
+    obs, rng = envs.reset(seed=cfg.seed), np.random.default_rng(0)
     for _ in range(3):  # a few random steps, so that the views are not all first views
-        obs = envs.step(np.random.default_rng(0).integers(0, N_ACTIONS, batch)).obs
+        obs = envs.step(rng.integers(0, N_ACTIONS, batch)).obs
     envs.close()
     tokens = tokenizer.encode(obs["image"], obs["mission"])
 

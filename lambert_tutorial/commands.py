@@ -92,8 +92,8 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
     for path in make_figures(args.runs, args.out, include_unfinished=args.include_unfinished):
         print(f"wrote {path}")
-    unfinished = unfinished_runs(args.runs)
-    if unfinished and not args.include_unfinished:
+    unfinished = [] if args.include_unfinished else unfinished_runs(args.runs)
+    if unfinished:
         names = ", ".join(str(run.relative_to(args.runs)) for run in unfinished)
         print(f"left out {len(unfinished)} unfinished run(s) from the curves: {names} (--include-unfinished draws them)")
     return 0

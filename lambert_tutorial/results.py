@@ -14,21 +14,10 @@ from lambert_tutorial.config import SETTINGS, from_dict, to_dict
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, task_name, verb_phrase
 from lambert_tutorial.evaluate import random_policy_return
 from lambert_tutorial.experiments import env_missions
-from lambert_tutorial.plots import (
-    NOT_TRAINED,
-    reward_curves,
-    reward_per_mission,
-    save_figure,
-)
+from lambert_tutorial.plots import NOT_TRAINED, reward_curves, reward_per_mission, save_figure
 from lambert_tutorial.recording import load_model, record_episode
-from lambert_tutorial.runlog import (
-    CHECKPOINT_NAME,
-    WEIGHTS_NAME,
-    config_differences,
-    flatten_config,
-    is_finished,
-    read_config,
-)
+from lambert_tutorial.runlog import (CHECKPOINT_NAME, WEIGHTS_NAME, config_differences, flatten_config, is_finished,
+                                     read_config)
 
 RunCurves = dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]]
 
