@@ -1,0 +1,47 @@
+"""The runs this project ships in results/small: every run of the small sweep, finished, in the layout readers use."""
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from lambert_tutorial.config import MODELS, from_dict, preset_config
+from lambert_tutorial.runlog import read_config
+from lambert_tutorial.sweep import SWEEP_ORDER
+
+SHIPPED = Path(__file__).resolve().parents[1] / "results" / "small"
+RUNS = [f"{setting}/{model}/seed{seed}" for setting in SWEEP_ORDER for model in MODELS for seed in (0, 1, 2)]
+
+
+def test_the_sweep_ships_all_27_runs_and_indexes_each_with_its_machine_torch_device_time_and_command():
+    index = json.loads((SHIPPED / "runs.json").read_text())["runs"]
+    assert len(RUNS) == 27 and set(index) == set(RUNS)
+    for name, entry in index.items():
+        assert entry["wall_h"] > 0 and entry["stretches"], name
+        for stretch in entry["stretches"]:
+            assert stretch["processor"] and stretch["cpu_count"] >= 1 and stretch["torch"] and stretch["device"]
+            assert stretch["command"].startswith("lambert-tutorial "), name
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_each_shipped_run_is_finished_evaluated_and_keeps_only_its_final_weights(name):
+    run = SHIPPED / name
+    setting, model, seed = name.split("/")
+    cfg = from_dict(read_config(run))
+    planned = preset_config("small", setting, model, int(seed.removeprefix("seed")))
+    assert (cfg.setting, cfg.model.name, cfg.seed, cfg.total_steps) == (setting, model, planned.seed, planned.total_steps)
+    last = (run / "log.csv").read_text().strip().splitlines()[-1].split(",")
+    assert int(last[1]) == planned.total_steps  # trained to the end of its budget
+    evaluation = json.loads((run / "per_mission.json").read_text())
+    assert evaluation["episodes"] >= 1000 and "counterfactual_mean" in evaluation
+    assert all("counterfactual" in task and "gap" in task for task in evaluation["per_task"].values())
+    assert not (run / "checkpoint.pt").exists()  # optimizer, RNG and env state removed once finished
+    weights = torch.load(run / "weights.pt", weights_only=True)  # the agent's state dict and where it stopped
+    assert set(weights) == {"agent", "update", "step", "complete", "wall_s"}
+    assert weights["complete"] and weights["step"] == planned.total_steps
+    assert weights["agent"] and all(isinstance(v, torch.Tensor) for v in weights["agent"].values())
+
+
+def test_the_shipped_results_stay_under_40_mb():
+    size = sum(f.stat().st_size for f in SHIPPED.parent.rglob("*") if f.is_file())
+    assert size < 40 * 2**20, f"results/ is {size / 2**20:.1f} MB"
