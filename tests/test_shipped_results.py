@@ -6,11 +6,14 @@ import pytest
 import torch
 
 from lambert_tutorial.config import MODELS, from_dict, preset_config
+from lambert_tutorial.experiments import run_dir
+from lambert_tutorial.results import read_curve
 from lambert_tutorial.runlog import read_config
-from lambert_tutorial.sweep import SWEEP_ORDER
+from lambert_tutorial.sweep import SEEDS, SWEEP_ORDER
 
 SHIPPED = Path(__file__).resolve().parents[1] / "results" / "small"
-RUNS = [f"{setting}/{model}/seed{seed}" for setting in SWEEP_ORDER for model in MODELS for seed in (0, 1, 2)]
+JOBS = [(setting, model, seed) for setting in SWEEP_ORDER for model in MODELS for seed in SEEDS]
+RUNS = [str(run_dir(SHIPPED, *job).relative_to(SHIPPED)) for job in JOBS]
 
 
 def test_the_sweep_ships_all_27_runs_and_indexes_each_with_its_machine_torch_device_time_and_command():
@@ -23,15 +26,13 @@ def test_the_sweep_ships_all_27_runs_and_indexes_each_with_its_machine_torch_dev
             assert stretch["command"].startswith("lambert-tutorial "), name
 
 
-@pytest.mark.parametrize("name", RUNS)
-def test_each_shipped_run_is_finished_evaluated_and_keeps_only_its_final_weights(name):
-    run = SHIPPED / name
-    setting, model, seed = name.split("/")
+@pytest.mark.parametrize("setting, model, seed", JOBS, ids=RUNS)
+def test_each_shipped_run_is_finished_evaluated_and_keeps_only_its_final_weights(setting, model, seed):
+    run = run_dir(SHIPPED, setting, model, seed)
     cfg = from_dict(read_config(run))
-    planned = preset_config("small", setting, model, int(seed.removeprefix("seed")))
-    assert (cfg.setting, cfg.model.name, cfg.seed, cfg.total_steps) == (setting, model, planned.seed, planned.total_steps)
-    last = (run / "log.csv").read_text().strip().splitlines()[-1].split(",")
-    assert int(last[1]) == planned.total_steps  # trained to the end of its budget
+    planned = preset_config("small", setting, model, seed)
+    assert (cfg.setting, cfg.model.name, cfg.seed, cfg.total_steps) == (setting, model, seed, planned.total_steps)
+    assert read_curve(run)[0][-1] == planned.total_steps  # log.csv: trained to the end of its budget
     evaluation = json.loads((run / "per_mission.json").read_text())
     assert evaluation["episodes"] >= 1000 and "counterfactual_mean" in evaluation
     assert all("counterfactual" in task and "gap" in task for task in evaluation["per_task"].values())
