@@ -21,6 +21,9 @@ INSTALL_HINT = "--ray needs Ray, which is not installed: pip install 'lambert-tu
 MAX_RETRIES = 3  # a run whose worker dies (node lost, out of memory, killed) starts again from its checkpoint
 POLL_S = 1.0  # how often the driver's progress bar asks for the runs' steps
 CONNECT_TIMEOUT_S = 10  # to reach a head at HOST:PORT
+TOKEN_HINT = ("the Ray head at {address} wants an authentication token that this machine lacks or does not match: "
+              "copy the output of `ray get-auth-token` on the head into ~/.ray/auth_token here, or point "
+              "RAY_AUTH_TOKEN_PATH at a file holding it (docs/cluster.md, Tokens)")
 
 
 def import_ray():
@@ -52,7 +55,10 @@ def connect(address: str) -> None:
         check_head_answers(address)
     if not ray.is_initialized():
         extra = {"include_dashboard": False} if address == "local" else {}
-        ray.init(address=address, **extra)
+        try:
+            ray.init(address=address, **extra)
+        except ray.exceptions.AuthenticationError:
+            raise PermissionError(TOKEN_HINT.format(address=address)) from None
 
 
 class StepCounter:

@@ -1,6 +1,8 @@
 """Every committed notebook is executed top to bottom, holds no widget state, and follows the notebook habits."""
 
 import json
+import os
+import pwd
 import re
 from pathlib import Path
 
@@ -65,7 +67,8 @@ def test_no_notebook_reads_or_writes_runs_of_its_own_choosing(path):
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
 def test_outputs_name_no_directory_of_the_machine_that_ran_them(path):
     # a reader's checkout is elsewhere: outputs name runs relative to the repository (or to a temporary P.runs)
-    machine_paths = re.compile("|".join(re.escape(str(d)) for d in {Path("/tmp"), NOTEBOOK_DIR.parent, Path.home()}))
+    real_home = Path(pwd.getpwuid(os.getuid()).pw_dir)  # the tests' own HOME is a temporary one (conftest.py)
+    machine_paths = re.compile("|".join(re.escape(str(d)) for d in {Path("/tmp"), NOTEBOOK_DIR.parent, real_home}))
     texts = [(i + 1, "".join(o.get("text", "")) + json.dumps(o.get("data", {}).get("text/plain", "")))
              for i, c in enumerate(code_cells(path)) for o in c["outputs"]]
     found = [i for i, text in texts if machine_paths.search(text)]
