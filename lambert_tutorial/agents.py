@@ -35,6 +35,7 @@ class AgentOutput:
 
     logits: torch.Tensor  # (B, n_actions)
     value: torch.Tensor  # (B,)
+    features: torch.Tensor | None = None  # (B, d) what the actor-critic heads read: [CLS], or CNN + GRU features
     mlm_logits: torch.Tensor | None = None  # (B, L, vocab)
     attentions: list[torch.Tensor] | None = None  # n_layers x (B, heads, L, L)
     hidden: torch.Tensor | None = None  # (B, R, d) last layer at the `read_out` positions ((B, L, d) for all)
@@ -48,15 +49,24 @@ def _linear(in_dim: int, out_dim: int, gain: float) -> nn.Linear:
     return layer
 
 
+HIDDEN_GAIN = math.sqrt(2)  # orthogonal init of the tanh hidden layers, as in rl-starter-files and CleanRL
+
+
 class ActorCriticHeads(nn.Module):
     """pi(.|o) logits and V(o) from one feature vector, each through a tanh MLP."""
 
     def __init__(self, in_dim: int, cfg: HeadsConfig, n_actions: int = N_ACTIONS):
         super().__init__()
-        hidden_gain = math.sqrt(2)
-        self.actor = nn.Sequential(_linear(in_dim, cfg.hidden, hidden_gain), nn.Tanh(),
+        self.actor = nn.Sequential(_linear(in_dim, cfg.hidden, HIDDEN_GAIN), nn.Tanh(),
                                    _linear(cfg.hidden, n_actions, 0.01))
-        self.critic = nn.Sequential(_linear(in_dim, cfg.hidden, hidden_gain), nn.Tanh(), _linear(cfg.hidden, 1, 1.0))
+        self.critic = nn.Sequential(_linear(in_dim, cfg.hidden, HIDDEN_GAIN), nn.Tanh(), _linear(cfg.hidden, 1, 1.0))
+
+    def reset_critic(self) -> None:
+        """The critic re-initialised in place as a fresh one (new random weights; the same parameters, so an
+        optimizer built on them still holds them); the actor is kept."""
+        for layer, gain in ((self.critic[0], HIDDEN_GAIN), (self.critic[2], 1.0)):
+            nn.init.orthogonal_(layer.weight, gain)
+            nn.init.zeros_(layer.bias)
 
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.actor(features), self.critic(features).squeeze(-1)
@@ -80,6 +90,7 @@ class LambertAgent(nn.Module):
         return AgentOutput(
             logits=logits,
             value=value,
+            features=hidden[:, 0],
             mlm_logits=self.mlm_head(hidden) if need_mlm else None,
             attentions=attentions if need_weights else None,
             hidden=hidden,
@@ -127,8 +138,9 @@ class CnnGruAgent(nn.Module):
         lengths = (missions >= self.word_offset).sum(1).clamp(min=1)  # (U,)
         outputs, _ = self.gru(self.word_embedding(missions))  # (U, max_words, text_dim)
         text_features = outputs[torch.arange(len(missions), device=ids.device), lengths - 1][which]  # after last word
-        logits, value = self.heads(torch.cat([image_features, text_features], dim=1))
-        return AgentOutput(logits=logits, value=value)
+        features = torch.cat([image_features, text_features], dim=1)
+        logits, value = self.heads(features)
+        return AgentOutput(logits=logits, value=value, features=features)
 
 
 def make_agent(cfg: ModelConfig, tokenizer: Tokenizer, n_actions: int = N_ACTIONS) -> nn.Module:

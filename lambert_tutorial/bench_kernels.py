@@ -101,8 +101,10 @@ def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[s
             collector.policy(collector.obs)  # the observations the rollout ended on
 
     b = cfg.ppo.minibatch_size
+    update_rate = summary(timed(train_step("fp32"), repeats, b))
     return {
-        "update_samples_per_s": summary(timed(train_step("fp32"), repeats, b)),
+        "update_samples_per_s": update_rate,
+        "shape_roofline": bench_shape_roofline(cfg, tokenizer.seq_len, b / update_rate["median"], repeats, device),
         "update_bf16_samples_per_s": summary(timed(train_step("bf16"), repeats, b)),
         "plain_transformer_samples_per_s": summary(timed(
             lambda: step(plain.loss(plain_tokens, batch["labels"]), plain_optimizer), repeats, b)),
@@ -124,6 +126,37 @@ def bench_matmul(device, repeats: int, n: int = 1024) -> dict[str, float]:
     return summary([rate / 1e9 for rate in timed(product, repeats, 10 * 2 * n**3)])
 
 
+def update_products(cfg: ExperimentConfig, seq_len: int) -> dict[str, tuple[tuple[int, ...], tuple[int, ...], int]]:
+    """The matrix products of one minibatch's forward pass at its real shapes: name -> (a, b, times per pass).
+    Layers before the last compute every row; the last computes keys and values for every row, the rest only for
+    the few read-out rows, which are left out here (their share is ~1/L)."""
+    bert, b = cfg.model.bert, cfg.ppo.minibatch_size
+    rows, d, heads, layers = b * seq_len, bert.d_model, bert.n_heads, bert.n_layers
+    return {
+        "qkv projection": ((rows, d), (d, 3 * d), layers - 1),
+        "key and value projection, last layer": ((rows, d), (d, 2 * d), 1),
+        "attention output projection": ((rows, d), (d, d), layers - 1),
+        "feed-forward in": ((rows, d), (d, bert.d_ff), layers - 1),
+        "feed-forward out": ((rows, bert.d_ff), (bert.d_ff, d), layers - 1),
+        "attention scores QK^T": ((b * heads, seq_len, d // heads), (b * heads, d // heads, seq_len), layers - 1),
+        "attention context AV": ((b * heads, seq_len, seq_len), (b * heads, seq_len, d // heads), layers - 1),
+    }
+
+
+def bench_shape_roofline(cfg: ExperimentConfig, seq_len: int, step_s: float, repeats: int, device) -> dict:
+    """Each of the update's matrix products timed alone at its real shape (GFLOP/s), and the time one minibatch step
+    would take if it did nothing but these products at those rates: forward once, backward twice (the gradients of
+    both operands), the usual 3x. `share` = that time / the measured step time `step_s`."""
+    products, limit_s = {}, 0.0
+    for name, (a_shape, b_shape, times) in update_products(cfg, seq_len).items():
+        a, b = torch.randn(a_shape, device=device), torch.randn(b_shape, device=device)
+        flops = 2 * a.shape[-2] * a.shape[-1] * b.shape[-1] * (a.shape[0] if a.dim() == 3 else 1)
+        rate = statistics.median(timed(lambda: a @ b, repeats, flops))
+        products[name] = {"a": list(a_shape), "b": list(b_shape), "times": times, "gflops": rate / 1e9}
+        limit_s += 3 * times * flops / rate
+    return {"products": products, "limit_s": limit_s, "step_s": step_s, "share": limit_s / step_s}
+
+
 def kernel_lines(kernels: dict, row: Callable[[str, dict], str]) -> list[str]:
     """The table's lines of stage (a)-(b): the update and inference kernels."""
     lines = []
@@ -136,4 +169,9 @@ def kernel_lines(kernels: dict, row: Callable[[str, dict], str]) -> list[str]:
     short = lambda op: op.removeprefix("aten::").replace("_scaled_dot_product_flash_attention_for_cpu", "attention")
     shares = ", ".join(f"{short(op['op'])} {op['share']:.0%}" for op in kernels["update_profile"][:5])
     lines.append(f"  update time by operator: {shares}")
+    roof = kernels["shape_roofline"]
+    rates = ", ".join(f"{name} {p['gflops']:.0f}" for name, p in roof["products"].items())
+    lines.append(f"  its matrix products alone at their shapes, GFLOP/s: {rates}")
+    lines.append(f"  a step at those rates: {roof['limit_s'] * 1e3:.0f} ms of the {roof['step_s'] * 1e3:.0f} ms measured "
+                 f"({roof['share']:.0%} of the shape-matched limit)")
     return lines

@@ -12,7 +12,7 @@ from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli_args import (Parser, add_common, command, env_id, existing_dir, gif_file, non_negative_float,
                                        positive_int, writable_dir)
 from lambert_tutorial.commands import (EVAL_EPISODES, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare, cmd_demo,
-                                       cmd_evaluate, cmd_figures, cmd_reproduce, cmd_summarize, cmd_train,
+                                       cmd_evaluate, cmd_figures, cmd_reproduce, cmd_summarize, cmd_train, cmd_tune,
                                        cmd_visualize)
 from lambert_tutorial.config import MODELS, PRESETS, SETTINGS
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT
@@ -128,6 +128,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="for the 'subnormals' stage: a trained run whose model is timed with subnormals kept and "
                         "flushed, e.g. results/small/transfer/lambert-noml/seed1")
     add_common(p)
+
+    p = command(commands, "tune", "the comparison's tuning protocol (docs/ablations.md): every model on the same grid "
+                "of lr x B, multitask, 2 seeds; resumable; then the table and each model's choice by the fixed rule",
+                "lambert-tutorial tune --out results/tuning --jobs 2", cmd_tune)
+    p.add_argument("--out", type=Path, required=True, help="writes OUT/lr<lr>_B<B>/multitask/<model>/seed<S>/")
+    p.add_argument("--models", nargs="+", choices=MODELS, default=list(MODELS), help="models to tune (default: all)")
+    p.add_argument("--jobs", type=positive_int, default=None, help="runs trained at once; default: one per core")
+    p.add_argument("--report-only", action="store_true", help="train nothing: the table of the finished runs")
 
     p = command(commands, "demo", "tokenize a real MiniGrid observation and run the three agents on it (seconds)",
                 "lambert-tutorial demo --env MiniGrid-GoToDoor-5x5-v0", cmd_demo)

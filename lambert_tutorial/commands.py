@@ -139,6 +139,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    from lambert_tutorial.sweep import default_jobs
+    from lambert_tutorial.tuning import report, tune
+
+    if not args.report_only:
+        tune(args.out, models=tuple(args.models), jobs=args.jobs or default_jobs(), command=args.command_line)
+    for line in report(args.out, tuple(args.models)):
+        print(line)
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Tokenize one real observation and run the three (untrained) agents on it."""
     seed_everything(args.seed)

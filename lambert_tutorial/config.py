@@ -100,9 +100,17 @@ class PPOConfig:
     grad_clip: str = "joint"  # joint: one clip over grad(L_ml + L_ppo), as Algorithm 1 takes L; ppo: grad(L_ppo) alone
     warmup_steps: int = 0  # linear lr warmup over this many gradient steps; 1,000 delayed reading (docs/ablations.md)
     norm_adv: bool = True  # advantages normalised per minibatch (CleanRL); scale-free across tasks
+    # How GAE treats MiniGrid's time limit. terminal: a time-out ends the task, worth 0 from there on, as MiniGrid's
+    # reward 1 - 0.9 t/max_steps defines it (nothing can be earned after the limit, and evaluation scores it 0) and
+    # as torch-ac, the PPO behind rl-starter-files' CNN+GRU, treats it (done = terminated | truncated).
+    # bootstrap: V(last observation) stands in for what would follow, as for a cut that is not part of the task;
+    # it credits a stalling agent with V(s_T). The first sweep (docs/ablations.md) bootstrapped.
+    time_limit: str = "terminal"
 
 
 GRAD_CLIPS = ("joint", "ppo")
+TIME_LIMITS = ("terminal", "bootstrap")
+VALUE_HEADS = ("carry", "reset")
 
 
 @dataclass
@@ -123,6 +131,14 @@ class ExperimentConfig:
     total_steps: int = 806_400  # env steps to train for
     device: str = "auto"  # auto | cpu | cuda
     precision: str = "auto"  # auto | fp32 | bf16: auto is bf16 autocast for lamBERT on cuda, fp32 elsewhere
+    # torch.compile of the BERT models' forward pass (runtime.compiled_forward); not bit-identical to eager: inductor
+    # fuses and reorders sums, within 1e-5 relative on the loss and every gradient (tests/test_ppo.py). About twice
+    # the training speed on CPU (docs/performance.md). Off here so that a config.json without it reads as the eager
+    # runs it came from; on in the small and paper presets; CNN+GRU is never compiled (it is fast already).
+    compile: bool = False
+    # transfer: "carry" the multitask critic with the rest, as the paper carries "the last model learned in the
+    # multitask setting"; or "reset" it to a fresh one, since its values were learned on other tasks
+    transfer_value_head: str = "carry"
     model: ModelConfig = field(default_factory=ModelConfig)
     envs: EnvConfig = field(default_factory=EnvConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
@@ -158,7 +174,7 @@ def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
 
 def small(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
     """A reduced reproduction of every figure that a 2-core CPU finishes (see the README for its duration)."""
-    return _experiment(setting, model, seed, "small", total_steps=SMALL_STEPS[setting])
+    return _experiment(setting, model, seed, "small", total_steps=SMALL_STEPS[setting], compile=True)
 
 
 def paper(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
@@ -168,7 +184,7 @@ def paper(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
         multitask=("MiniGrid-Fetch-8x8-N3-v0", GOTO_DOOR),  # FetchEnv's default size (8x8, 3 objects)
         transfer=(GOTO_OBJECT,),
     )
-    return _experiment(setting, model, seed, "paper", total_steps=PAPER_STEPS, envs=envs)
+    return _experiment(setting, model, seed, "paper", total_steps=PAPER_STEPS, envs=envs, compile=True)
 
 
 def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> ExperimentConfig:

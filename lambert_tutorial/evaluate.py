@@ -10,10 +10,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lambert_tutorial.agents import make_agent
+from lambert_tutorial.agents import VARIANTS, make_agent
 from lambert_tutorial.config import ExperimentConfig, from_dict
 from lambert_tutorial.envs import N_ACTIONS, Episode, EpisodeTracker, make_vector_env, task_name, verb_phrase
 from lambert_tutorial.grounding import color_word_sensitivity
+from lambert_tutorial.health import is_collapsed, ratio_floor, representation_health
+from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runlog import load_final, read_config, write_json
 from lambert_tutorial.runtime import resolve_device, seed_everything, subnormals_flushed
@@ -104,11 +106,27 @@ def evaluate(run: Path, episodes: int, device: str = "auto") -> dict:
         false = play_episodes(cfg, agent, tokenizer, episodes, dev, counterfactual=True)
     result = summarize(true, false, cfg.env_ids)
     result["color_word"] = color_word_sensitivity(agent, tokenizer, cfg.env_ids)
+    result["health"] = health_on_a_rollout(cfg, agent, tokenizer, dev)
     result["policy"] = "sampled from pi(.|o), as when acting in training"
     result["counterfactual"] = ("the same scenes, the mission naming another door or object present in each; "
                                 "the reward still by the true target")
     write_json(run / "per_mission.json", result)
     return result
+
+
+def health_on_a_rollout(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, device) -> dict:
+    """The training log's health measures (health.py) on one rollout of the run's envs at the evaluation seed, and
+    whether they read as a collapse."""
+    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs)
+    collector = RolloutCollector(envs, tokenizer, agent, device)
+    collector.reset(cfg.seed + EVAL_SEED_OFFSET)
+    rollout, _ = collector.collect(cfg.rollout.n_steps)
+    envs.close()
+    update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask,
+                       torch.Generator().manual_seed(cfg.seed + EVAL_SEED_OFFSET))
+    health = {**representation_health(agent, tokenizer, rollout.input_ids),
+              **ratio_floor(agent, tokenizer, update.samples(rollout), cfg.ppo.clip_eps)}
+    return {**health, "collapsed": is_collapsed(health)}
 
 
 def reading_probe(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: int, device) -> dict[str, float]:

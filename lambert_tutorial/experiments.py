@@ -15,9 +15,10 @@ import torch
 from tqdm.auto import tqdm
 
 from lambert_tutorial.agents import VARIANTS, make_agent
-from lambert_tutorial.config import GRAD_CLIPS, ExperimentConfig, from_dict, to_dict
+from lambert_tutorial.config import GRAD_CLIPS, TIME_LIMITS, VALUE_HEADS, ExperimentConfig, from_dict, to_dict
 from lambert_tutorial.envs import Episode, make_env, make_vector_env, task_name
 from lambert_tutorial.evaluate import reading_probe
+from lambert_tutorial.health import HEALTH_COLUMNS, representation_health
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rng_state import capture_rng, restore_rng
 from lambert_tutorial.rollout import RolloutCollector
@@ -26,8 +27,8 @@ from lambert_tutorial.runlog import (
     CHECKPOINT_NAME, HISTORY_NAME, WEIGHTS_NAME, RunLog, config_differences, load_checkpoint, read_config, save_checkpoint,
     write_config, write_json,
 )
-from lambert_tutorial.runtime import (machine, resolve_device, resolve_precision, seed_everything, subnormals_flushed,
-                                     use_env_processes)
+from lambert_tutorial.runtime import (compiled_forward, machine, resolve_device, resolve_precision, seed_everything,
+                                     subnormals_flushed, use_env_processes)
 from lambert_tutorial.tensorboard_log import TensorBoardLog, require_tensorboard
 from lambert_tutorial.tokenizer import Tokenizer
 
@@ -43,7 +44,7 @@ def run_dir(out: Path, setting: str, model: str, seed: int) -> Path:
 def log_columns(cfg: ExperimentConfig) -> list[str]:
     """BASE_COLUMNS, then per task: the training return, and the reading probe's true and counterfactual returns."""
     per_task = ("return_mean", "eval_return", "cf_return")
-    return list(BASE_COLUMNS) + [f"{c}/{task_name(e)}" for c in per_task for e in cfg.env_ids]
+    return list(BASE_COLUMNS) + list(HEALTH_COLUMNS) + [f"{c}/{task_name(e)}" for c in per_task for e in cfg.env_ids]
 
 
 def episode_stats(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict[str, float]:
@@ -106,6 +107,10 @@ def check_config(cfg: ExperimentConfig, tokenizer: Tokenizer) -> None:
     use_env_processes(cfg.rollout.env_processes)  # these two name a bad choice
     if cfg.ppo.grad_clip not in GRAD_CLIPS:
         raise ValueError(f"unknown ppo.grad_clip {cfg.ppo.grad_clip!r}; choose {', '.join(GRAD_CLIPS)}")
+    if cfg.transfer_value_head not in VALUE_HEADS:
+        raise ValueError(f"unknown transfer_value_head {cfg.transfer_value_head!r}; choose {', '.join(VALUE_HEADS)}")
+    if cfg.ppo.time_limit not in TIME_LIMITS:
+        raise ValueError(f"unknown ppo.time_limit {cfg.ppo.time_limit!r}; choose {', '.join(TIME_LIMITS)}")
     for name, value in (("ppo.warmup_steps", cfg.ppo.warmup_steps), ("probe.every", cfg.probe.every),
                         ("probe.episodes", cfg.probe.episodes)):
         if value < 0:
@@ -207,9 +212,10 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         # --- build ---
         agent = make_agent(cfg.model, tokenizer).to(device)
         precision = resolve_precision(cfg.precision, device, cfg.model.name)
-        update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator, precision)
+        forward = compiled_forward(agent, cfg.compile and cfg.model.name != "cnn-gru")
+        update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator, precision, forward)
         envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, use_env_processes(cfg.rollout.env_processes))
-        collector = RolloutCollector(envs, tokenizer, agent, device, precision)
+        collector = RolloutCollector(envs, tokenizer, agent, device, precision, forward)
         log = RunLog(run / "log.csv", log_columns(cfg))
 
         # --- start or resume ---
@@ -219,6 +225,8 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         else:
             if source is not None:  # transfer: the multitask weights, a fresh optimizer for the new task
                 agent.load_state_dict(load_checkpoint(source)["agent"])
+                if cfg.transfer_value_head == "reset":
+                    agent.heads.reset_critic()
             collector.reset(cfg.seed)
             n_updates, wall_s = 0, 0.0
         log.truncate(n_updates)  # rows logged after the last checkpoint (or before the first) are redone
@@ -236,6 +244,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
                 start = time.perf_counter()
                 rollout, episodes = collector.collect(cfg.rollout.n_steps)
                 rollout_s = time.perf_counter() - start
+                health = representation_health(agent, tokenizer, rollout.input_ids)  # of pi_old, which acted
                 try:
                     terms = update(rollout, device)
                 except FloatingPointError as e:  # raised before anything is written: the last checkpoint stays
@@ -247,7 +256,7 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
                 row = {"update": n_updates, "step": n_updates * cfg.steps_per_update,
                        "fps": cfg.steps_per_update / elapsed, "wall_s": wall_s,
                        "rollout_s": rollout_s, "update_s": elapsed - rollout_s,
-                       **episode_stats(episodes, cfg.env_ids), **terms}
+                       **episode_stats(episodes, cfg.env_ids), **terms, **health}
                 if cfg.probe.every and cfg.probe.episodes and n_updates % cfg.probe.every == 0:
                     row.update(reading_probe(cfg, agent, tokenizer, cfg.probe.episodes, device))
                 log.append(row)

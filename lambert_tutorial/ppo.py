@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 from torch import nn
 
-from lambert_tutorial.agents import Variant, cls_only
+from lambert_tutorial.agents import AgentOutput, Variant, cls_only
 from lambert_tutorial.config import MaskConfig, PPOConfig
+from lambert_tutorial.health import ratio_floor
 from lambert_tutorial.masking import candidate_positions, mask_loss, mask_tokens
 from lambert_tutorial.rollout import Rollout
 from lambert_tutorial.runtime import autocast
@@ -27,9 +29,10 @@ def compute_gae(
     """Advantages and returns (T, N) by GAE.
 
     delta_t = r_t + gamma * V(s_{t+1}) * (1 - terminated_t) - V(s_t); A_t = delta_t + gamma * lambda * (1 - done_t) A_{t+1}.
-    At a termination nothing follows, so there is no bootstrap. At a time-limit truncation the episode was cut,
-    not finished: we bootstrap from V of its last observation (`next_values` holds it there), and the sum stops,
-    since the next row belongs to a new episode.
+    At a termination nothing follows, so there is no bootstrap. At a truncation that is not also a termination the
+    episode was cut, not finished: we bootstrap from V of its last observation (`next_values` holds it there), and
+    the sum stops, since the next row belongs to a new episode. PPOUpdate passes MiniGrid's time-outs as
+    terminations too unless `ppo.time_limit` is "bootstrap" (config.py says why).
     """
     not_terminal = (~terminated).float()
     continues = (~(terminated | truncated)).float()
@@ -53,15 +56,18 @@ class PPOUpdate:
     """K epochs of minibatch steps on L = L_ml + L_ppo (lambert), L_ppo (lambert-noml on masked inputs, cnn-gru)."""
 
     def __init__(self, agent: nn.Module, tokenizer: Tokenizer, variant: Variant, cfg: PPOConfig,
-                 mask_cfg: MaskConfig, generator: torch.Generator, precision: str = "fp32"):
+                 mask_cfg: MaskConfig, generator: torch.Generator, precision: str = "fp32",
+                 forward: Callable[..., AgentOutput] | None = None):
         self.agent, self.tokenizer, self.variant, self.cfg, self.mask_cfg = agent, tokenizer, variant, cfg, mask_cfg
+        self.forward = agent if forward is None else forward  # the agent itself, or its compiled forward pass
         self.precision = precision  # fp32 | bf16 (autocast of the forward pass)
         self.generator = generator  # masking and minibatch order: seeded, checkpointed
         self.optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
 
     def samples(self, rollout: Rollout) -> dict[str, torch.Tensor]:
         """Flatten (T, N) to T*N samples, add advantages, and make D masked copies of each (Algorithm 1, 6-8)."""
-        advantages, returns = compute_gae(rollout.rewards, rollout.values, rollout.next_values, rollout.terminated,
+        terminated = rollout.terminated | rollout.truncated if self.cfg.time_limit == "terminal" else rollout.terminated
+        advantages, returns = compute_gae(rollout.rewards, rollout.values, rollout.next_values, terminated,
                                           rollout.truncated, self.cfg.gamma, self.cfg.gae_lambda)
         flat = {
             "input_ids": rollout.input_ids.flatten(0, 1),  # (T*N, L)
@@ -87,7 +93,7 @@ class PPOUpdate:
             positions, valid = candidate_positions(mb["labels"])
             read_out = torch.cat([read_out, positions], dim=1)
         with autocast(tokens.input_ids.device, self.precision):
-            out = self.agent(tokens, read_out=read_out)
+            out = self.forward(tokens, read_out=read_out)
             mlm_logits = self.agent.mlm_head(out.hidden[:, 1:][valid]) if self.variant.mask_loss else None
         dist = torch.distributions.Categorical(logits=out.logits.float())
         new_log_probs = dist.log_prob(mb["actions"])
@@ -129,8 +135,9 @@ class PPOUpdate:
 
     def __call__(self, rollout: Rollout, device: torch.device) -> dict[str, float]:
         """Optimise L for K epochs over minibatches of B; the mean of each term and of the gradient norm before
-        clipping (FloatingPointError if a term is not finite)."""
+        clipping (FloatingPointError if a term is not finite), and the ratio floor measured before the first step."""
         samples = {k: v.to(device) for k, v in self.samples(rollout).items()}
+        floor = ratio_floor(self.forward, self.tokenizer, samples, self.cfg.clip_eps)
         n = len(samples["actions"])
         totals: dict[str, float] = {}
         n_steps = 0
@@ -147,4 +154,4 @@ class PPOUpdate:
                 for k, v in values.items():
                     totals[k] = totals.get(k, 0.0) + v
                 n_steps += 1
-        return {k: v / n_steps for k, v in totals.items()}
+        return {**{k: v / n_steps for k, v in totals.items()}, **floor}

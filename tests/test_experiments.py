@@ -24,3 +24,25 @@ def test_no_overall_return_until_every_task_finished_an_episode():
     row = episode_stats([Episode(0, 0, "get a red key", 1.0, 3)], (FETCH, GOTO_DOOR))
     assert "return_mean" not in row and row["return_mean/Fetch-5x5-N2"] == 1.0
     assert episode_stats([], (GOTO_DOOR,)) == {"episodes": 0}
+
+
+def test_transfer_resets_the_value_head_only_when_asked_and_keeps_everything_else(tmp_path):
+    import torch
+
+    from lambert_tutorial.config import quick
+    from lambert_tutorial.experiments import train
+    from lambert_tutorial.runlog import load_checkpoint
+
+    source = train(quick("multitask", "cnn-gru"), tmp_path, progress=False)
+    carried = load_checkpoint(source / "checkpoint.pt")["agent"]
+    # the start of a transfer run, read through a run of one update at lr 0: its weights stay where they began
+    for value_head in ("carry", "reset"):
+        out = tmp_path / value_head
+        (out / "multitask").mkdir(parents=True)
+        (out / "multitask" / "cnn-gru").symlink_to(source.parent, target_is_directory=True)
+        cfg = quick("transfer", "cnn-gru")
+        cfg.transfer_value_head, cfg.total_steps, cfg.ppo.lr = value_head, cfg.steps_per_update, 0.0
+        start = load_checkpoint(train(cfg, out, progress=False) / "checkpoint.pt")["agent"]
+        for name, value in carried.items():
+            same = torch.equal(start[name], value)
+            assert same == (value_head == "carry" or not name.startswith("heads.critic")), (value_head, name)

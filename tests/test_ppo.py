@@ -113,7 +113,8 @@ def test_update_runs_k_epochs_and_reports_finite_terms(rollout):
     before = [p.detach().clone() for p in agent.parameters()]
     update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
     terms = update(rollout, torch.device("cpu"))
-    assert set(terms) == {"loss_ppo", "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac", "grad_norm"}
+    assert set(terms) == {"loss_ppo", "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac", "grad_norm",
+                          "kl_floor", "clip_frac_floor"}
     assert all(math.isfinite(v) for v in terms.values())
     # 64 samples, minibatch 32, 2 epochs: 4 optimiser steps
     assert update.optimizer.state[next(agent.parameters())]["step"].item() == 4
@@ -228,3 +229,67 @@ def test_warmup_raises_the_learning_rate_linearly_then_holds_it(rollout):
         update.step(*update.minibatch_loss(samples))
         rates.append(update.optimizer.param_groups[0]["lr"])
     assert rates == pytest.approx([cfg.ppo.lr * f for f in (0.25, 0.5, 0.75, 1, 1, 1)])
+
+
+def test_the_compiled_forward_gives_the_eager_losses_and_gradients_within_1e_5(rollout):
+    """config.compile: inductor fuses and reorders sums, so not bit for bit; one compiled agent serves both BERT
+    variants (read-out rows [CLS] and the candidates, or [CLS] alone), as a run's acting and update share it."""
+    from lambert_tutorial.runtime import compiled_forward
+
+    torch.manual_seed(1)
+    tokenizer = Tokenizer()
+    small = quick("multitask", "lambert").model
+    small.bert = replace(small.bert, d_model=16, n_heads=2, n_layers=2, d_ff=32)  # fewer kernels to compile
+    agent = make_agent(small, tokenizer)
+    compiled = compiled_forward(agent, enabled=True)
+    for model in ("lambert", "lambert-noml"):
+        cfg = quick("multitask", model)
+        results = []
+        for forward in (agent, compiled):
+            update = PPOUpdate(agent, tokenizer, VARIANTS[model], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0),
+                               forward=forward)
+            loss, terms = update.minibatch_loss(update.samples(rollout))  # the same masked copies: same seed
+            agent.zero_grad()
+            loss.backward()
+            results.append((terms, {name: p.grad.clone() for name, p in agent.named_parameters() if p.grad is not None}))
+        (eager_terms, eager_grads), (terms, grads) = results
+        assert terms.keys() == eager_terms.keys() and grads.keys() == eager_grads.keys()
+        for name in terms:
+            torch.testing.assert_close(terms[name], eager_terms[name], rtol=1e-5, atol=1e-6, msg=f"{model} {name}")
+        for name in grads:
+            torch.testing.assert_close(grads[name], eager_grads[name], rtol=1e-5, atol=1e-6, msg=f"{model} {name}")
+
+
+@pytest.mark.parametrize("time_limit", ["terminal", "bootstrap"])
+def test_the_time_limit_by_hand_as_a_termination_or_bootstrapped(time_limit):
+    from lambert_tutorial.rollout import Rollout
+
+    # one env, 4 steps, gamma = lambda = 0.5; the time limit cuts the episode at t=1, the next one runs on
+    rewards, values = torch.tensor([[0.0], [0.0], [0.0], [1.0]]), torch.tensor([[1.0], [2.0], [3.0], [4.0]])
+    next_values = torch.tensor([[2.0], [10.0], [4.0], [6.0]])  # t=1: V(last obs of the cut episode) = 10
+    truncated = torch.tensor([[False], [True], [False], [False]])
+    steps = dict(input_ids=torch.zeros(4, 1, 3, dtype=torch.long), actions=torch.zeros(4, 1, dtype=torch.long),
+                 log_probs=torch.zeros(4, 1), values=values, next_values=next_values, rewards=rewards,
+                 terminated=torch.zeros_like(truncated), truncated=truncated)
+    cfg = quick("scratch", "cnn-gru")
+    cfg.ppo = replace(cfg.ppo, gamma=0.5, gae_lambda=0.5, time_limit=time_limit)
+    update = PPOUpdate(make_agent(cfg.model, Tokenizer()), Tokenizer(), VARIANTS["cnn-gru"], cfg.ppo, cfg.mask,
+                       torch.Generator())
+    advantages = update.samples(Rollout(**steps))["advantages"]
+    # deltas: t=0: .5*2 - 1 = 0;  t=2: .5*4 - 3 = -1;  t=3: 1 + .5*6 - 4 = 0
+    # t=1 terminal: 0 - 2 = -2 (a time-out is worth 0);  bootstrap: .5*10 - 2 = 3
+    # A3 = 0;  A2 = -1 + .25*0 = -1;  A1 = delta_1 (the episode ended);  A0 = 0 + .25*A1
+    a1 = -2.0 if time_limit == "terminal" else 3.0
+    torch.testing.assert_close(advantages, torch.tensor([0.25 * a1, a1, -1.0, 0.0]))
+
+
+def test_the_presets_treat_the_time_limit_as_the_task_does_and_a_bad_value_is_refused(tmp_path):
+    from lambert_tutorial.config import PRESETS
+    from lambert_tutorial.experiments import train
+
+    assert all(PRESETS[p]("multitask", "lambert", 0).ppo.time_limit == "terminal" for p in PRESETS)
+    cfg = quick()
+    cfg.ppo = replace(cfg.ppo, time_limit="ignore")
+    with pytest.raises(ValueError, match="unknown ppo.time_limit 'ignore'; choose terminal, bootstrap"):
+        train(cfg, tmp_path, progress=False)
+    assert not any(tmp_path.iterdir())
