@@ -2,8 +2,7 @@
 
 Nothing under the user's home is read or written by a test: HOME is a new empty directory for the whole session
 (subprocesses and notebook kernels inherit it), and the variables that would point elsewhere (XDG_*, MPLCONFIGDIR,
-JUPYTER_*, IPYTHONDIR) are unset so that matplotlib's, Jupyter's and Ray's files follow it there; torch.compile's
-kernel cache, which lives in a fixed /tmp directory otherwise, moves there too.
+JUPYTER_*, IPYTHONDIR) are unset so that matplotlib's, Jupyter's and Ray's files follow it there.
 
 Tests, their subprocesses and the notebook kernels run tiny batches, where a second thread buys nothing, and two
 processes with two spinning threads each on two cores slow each other down many times over.
@@ -19,7 +18,6 @@ atexit.register(shutil.rmtree, HOME, ignore_errors=True)
 os.environ["HOME"] = HOME
 for var in [v for v in os.environ if v.startswith(("XDG_", "JUPYTER_"))] + ["MPLCONFIGDIR", "IPYTHONDIR"]:
     os.environ.pop(var, None)
-os.environ["TORCHINDUCTOR_CACHE_DIR"] = os.path.join(HOME, "torchinductor")  # not /tmp's shared one: compiled anew
 
 os.environ.setdefault("LAMBERT_QUICK", "1")  # notebooks run their short form under pytest --nbval-lax
 for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):

@@ -65,24 +65,6 @@ def bench_end_to_end(preset: str, updates: int, device: str) -> dict[str, dict]:
     return results
 
 
-def bench_compiled(preset: str, updates: int, device: str) -> dict[str, dict]:
-    """(h) whole training, multitask, of the BERT models with config.compile off (eager, the reference path) and on,
-    one after the other in this process. The compiled run's first update also compiles: it is left out of its
-    env steps/s and its extra time reported as compile_s."""
-    results = {}
-    for model in MODELS[:2]:
-        runs = {}
-        for compiled in (False, True):
-            cfg = preset_config(preset, "multitask", model, 0)
-            cfg.device, cfg.compile = device, compiled
-            rows = training_rows(cfg, updates + 1)
-            runs["compiled" if compiled else "eager"] = timing(rows[1:]), rows[0]["update_s"] + rows[0]["rollout_s"]
-        (eager, eager_first), (fast, fast_first) = runs["eager"], runs["compiled"]
-        results[model] = {"eager": eager, "compiled": fast, "compile_s": fast_first - eager_first,
-                          "ratio_of_medians": fast["env_steps_per_s"]["median"] / eager["env_steps_per_s"]["median"]}
-    return results
-
-
 def run_fps(preset: str, updates: int, device: str, threads: int, seed: int) -> float:
     """Median env steps/s of a fresh lamBERT multitask run with `threads` torch threads (a process pool's job)."""
     torch.set_num_threads(threads)
@@ -153,8 +135,7 @@ def has_torch_ac() -> bool:
     return importlib.util.find_spec("torch_ac") is not None
 
 
-STAGES = ("matmul_gflops", "lambert", "vector_env_steps_per_s", "end_to_end", "compiled", "versus_torch_ac", "jobs",
-          "subnormals")
+STAGES = ("matmul_gflops", "lambert", "vector_env_steps_per_s", "end_to_end", "versus_torch_ac", "jobs", "subnormals")
 
 
 def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: int = 2, repeats: int = 5,
@@ -170,7 +151,6 @@ def run_bench(out: Path, device: str = "auto", preset: str = "small", updates: i
         "lambert": lambda: bench_lambert_kernels(cfg, repeats, dev),
         "vector_env_steps_per_s": lambda: bench_vector_env(cfg, repeats),
         "end_to_end": lambda: bench_end_to_end(preset, updates, device),
-        "compiled": lambda: bench_compiled(preset, updates, device),
         "versus_torch_ac": lambda: bench_versus_torch_ac(updates, rounds, device) if has_torch_ac() else
         "skipped: torch-ac is not installed (pip install -e '.[bench]')",
         "jobs": lambda: bench_jobs(preset, updates, device),
@@ -203,12 +183,6 @@ def table(result: dict) -> list[str]:
     split = lambda t: f"   rollout {t['rollout_s']:.1f} s + update {t['update_s']:.1f} s"
     for model, t in result.get("end_to_end", {}).items():
         lines.append(row(f"training env steps/s, multitask, {model}", t["env_steps_per_s"]) + split(t))
-    for model, c in result.get("compiled", {}).items():
-        lines.append(row(f"training env steps/s, {model}, eager (compile off)", c["eager"]["env_steps_per_s"]) +
-                     split(c["eager"]))
-        lines.append(row("  the same with compile on", c["compiled"]["env_steps_per_s"]) + split(c["compiled"]))
-        lines.append(f"{'  ratio compiled / eager (medians)':<48} {c['ratio_of_medians']:>9.2f}   compile "
-                     f"{c['compile_s']:.0f} s once per run and resume")
     versus = result.get("versus_torch_ac")
     if isinstance(versus, str):
         lines.append(f"versus torch-ac: {versus}")

@@ -131,11 +131,6 @@ class ExperimentConfig:
     total_steps: int = 806_400  # env steps to train for
     device: str = "auto"  # auto | cpu | cuda
     precision: str = "auto"  # auto | fp32 | bf16: auto is bf16 autocast for lamBERT on cuda, fp32 elsewhere
-    # torch.compile of the BERT models' forward pass (runtime.compiled_forward); not bit-identical to eager: inductor
-    # fuses and reorders sums, within 1e-5 relative on the loss and every gradient (tests/test_ppo.py). About twice
-    # the training speed on CPU (docs/performance.md). Off here so that a config.json without it reads as the eager
-    # runs it came from; on in the small and paper presets; CNN+GRU is never compiled (it is fast already).
-    compile: bool = False
     # transfer: "carry" the multitask critic with the rest, as the paper carries "the last model learned in the
     # multitask setting"; or "reset" it to a fresh one, since its values were learned on other tasks
     transfer_value_head: str = "carry"
@@ -174,7 +169,7 @@ def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
 
 def small(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
     """A reduced reproduction of every figure that a 2-core CPU finishes (see the README for its duration)."""
-    return _experiment(setting, model, seed, "small", total_steps=SMALL_STEPS[setting], compile=True)
+    return _experiment(setting, model, seed, "small", total_steps=SMALL_STEPS[setting])
 
 
 def paper(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
@@ -184,7 +179,7 @@ def paper(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
         multitask=("MiniGrid-Fetch-8x8-N3-v0", GOTO_DOOR),  # FetchEnv's default size (8x8, 3 objects)
         transfer=(GOTO_OBJECT,),
     )
-    return _experiment(setting, model, seed, "paper", total_steps=PAPER_STEPS, envs=envs, compile=True)
+    return _experiment(setting, model, seed, "paper", total_steps=PAPER_STEPS, envs=envs)
 
 
 def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> ExperimentConfig:

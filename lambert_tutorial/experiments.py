@@ -27,7 +27,7 @@ from lambert_tutorial.runlog import (
     CHECKPOINT_NAME, HISTORY_NAME, WEIGHTS_NAME, RunLog, config_differences, load_checkpoint, read_config, save_checkpoint,
     write_config, write_json,
 )
-from lambert_tutorial.runtime import (compiled_forward, machine, resolve_device, resolve_precision, seed_everything,
+from lambert_tutorial.runtime import (machine, resolve_device, resolve_precision, seed_everything,
                                      subnormals_flushed, use_env_processes)
 from lambert_tutorial.tensorboard_log import TensorBoardLog, require_tensorboard
 from lambert_tutorial.tokenizer import Tokenizer
@@ -212,10 +212,9 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         # --- build ---
         agent = make_agent(cfg.model, tokenizer).to(device)
         precision = resolve_precision(cfg.precision, device, cfg.model.name)
-        forward = compiled_forward(agent, cfg.compile and cfg.model.name != "cnn-gru")
-        update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator, precision, forward)
+        update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask, generator, precision)
         envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, use_env_processes(cfg.rollout.env_processes))
-        collector = RolloutCollector(envs, tokenizer, agent, device, precision, forward)
+        collector = RolloutCollector(envs, tokenizer, agent, device, precision)
         log = RunLog(run / "log.csv", log_columns(cfg))
 
         # --- start or resume ---

@@ -89,14 +89,14 @@ def representation_health(agent: nn.Module, tokenizer: Tokenizer, input_ids: tor
 
 
 @torch.no_grad()
-def ratio_floor(forward: Callable, tokenizer: Tokenizer, samples: dict[str, torch.Tensor],
+def ratio_floor(agent: nn.Module, tokenizer: Tokenizer, samples: dict[str, torch.Tensor],
                 clip_eps: float) -> dict[str, float]:
     """kl_floor and clip_frac_floor: approx_kl and the clip fraction at theta = theta_old, on FLOOR_SAMPLES of the
     update's samples (masked copies for the BERT models) against their log pi_old."""
     n = len(samples["actions"])
     rows = torch.arange(0, n, max(1, n // FLOOR_SAMPLES), device=samples["actions"].device)
     tokens = tokenizer.from_ids(samples["input_ids"][rows])
-    logits = forward(tokens, read_out=cls_only(tokens)).logits.float()
+    logits = agent(tokens, read_out=cls_only(tokens)).logits.float()
     log_ratio = torch.distributions.Categorical(logits=logits).log_prob(samples["actions"][rows])
     log_ratio = log_ratio - samples["old_log_probs"][rows]
     ratio = log_ratio.exp()

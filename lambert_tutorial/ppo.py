@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import torch
 from torch import nn
 
-from lambert_tutorial.agents import AgentOutput, Variant, cls_only
+from lambert_tutorial.agents import Variant, cls_only
 from lambert_tutorial.config import MaskConfig, PPOConfig
 from lambert_tutorial.health import ratio_floor
 from lambert_tutorial.masking import candidate_positions, mask_loss, mask_tokens
@@ -56,10 +55,8 @@ class PPOUpdate:
     """K epochs of minibatch steps on L = L_ml + L_ppo (lambert), L_ppo (lambert-noml on masked inputs, cnn-gru)."""
 
     def __init__(self, agent: nn.Module, tokenizer: Tokenizer, variant: Variant, cfg: PPOConfig,
-                 mask_cfg: MaskConfig, generator: torch.Generator, precision: str = "fp32",
-                 forward: Callable[..., AgentOutput] | None = None):
+                 mask_cfg: MaskConfig, generator: torch.Generator, precision: str = "fp32"):
         self.agent, self.tokenizer, self.variant, self.cfg, self.mask_cfg = agent, tokenizer, variant, cfg, mask_cfg
-        self.forward = agent if forward is None else forward  # the agent itself, or its compiled forward pass
         self.precision = precision  # fp32 | bf16 (autocast of the forward pass)
         self.generator = generator  # masking and minibatch order: seeded, checkpointed
         self.optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
@@ -93,7 +90,7 @@ class PPOUpdate:
             positions, valid = candidate_positions(mb["labels"])
             read_out = torch.cat([read_out, positions], dim=1)
         with autocast(tokens.input_ids.device, self.precision):
-            out = self.forward(tokens, read_out=read_out)
+            out = self.agent(tokens, read_out=read_out)
             mlm_logits = self.agent.mlm_head(out.hidden[:, 1:][valid]) if self.variant.mask_loss else None
         dist = torch.distributions.Categorical(logits=out.logits.float())
         new_log_probs = dist.log_prob(mb["actions"])
@@ -137,7 +134,7 @@ class PPOUpdate:
         """Optimise L for K epochs over minibatches of B; the mean of each term and of the gradient norm before
         clipping (FloatingPointError if a term is not finite), and the ratio floor measured before the first step."""
         samples = {k: v.to(device) for k, v in self.samples(rollout).items()}
-        floor = ratio_floor(self.forward, self.tokenizer, samples, self.cfg.clip_eps)
+        floor = ratio_floor(self.agent, self.tokenizer, samples, self.cfg.clip_eps)
         n = len(samples["actions"])
         totals: dict[str, float] = {}
         n_steps = 0

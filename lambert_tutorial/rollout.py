@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,9 +32,8 @@ class RolloutCollector:
     """Steps a TaskVectorEnv with an agent; keeps the current observations between updates."""
 
     def __init__(self, envs: TaskVectorEnv, tokenizer: Tokenizer, agent: nn.Module, device: torch.device,
-                 precision: str = "fp32", forward: Callable[..., AgentOutput] | None = None):
+                 precision: str = "fp32"):
         self.envs, self.tokenizer, self.agent, self.device = envs, tokenizer, agent, device
-        self.forward = agent if forward is None else forward  # the agent itself, or its compiled forward pass
         self.precision = precision  # fp32 | bf16 (autocast of the forward pass)
         self.tracker = EpisodeTracker(envs.num_envs)
         self.obs: dict | None = None
@@ -61,7 +59,7 @@ class RolloutCollector:
         """pi_old and V on the observations; acting reads only [CLS], so BERT's last layer computes only it."""
         tokens = self.tokens(obs)
         with autocast(self.device, self.precision):
-            out = self.forward(tokens, read_out=cls_only(tokens))
+            out = self.agent(tokens, read_out=cls_only(tokens))
         return tokens, AgentOutput(logits=out.logits.float(), value=out.value.float())
 
     @torch.no_grad()  # not inference_mode: the stored tensors feed autograd in the update

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import platform
 import random
-from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -66,16 +65,6 @@ def resolve_precision(name: str, device: torch.device, model: str) -> str:
 def autocast(device: torch.device, precision: str) -> torch.autocast:
     """The forward pass in bf16 where `precision` says so; losses are then taken in fp32 by the caller."""
     return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
-
-
-def compiled_forward(agent: torch.nn.Module, enabled: bool) -> Callable[..., object]:
-    """The agent's forward pass through torch.compile (inductor) where `enabled`, else the agent itself.
-
-    The agent stays the module that is trained and saved (its state_dict keys unchanged); only the calls go through
-    the compiled graph. Shapes are dynamic: the batch (acting, minibatch) and the rows read out (the number of
-    mask candidates) vary, and should not each compile anew. The first calls of a run compile for a minute or two.
-    """
-    return torch.compile(agent, dynamic=True) if enabled else agent
 
 
 ENV_PROCESS_CHOICES = ("auto", "on", "off")

@@ -17,11 +17,6 @@ def test_bench_runs_on_the_quick_preset_and_writes_json(tmp_path, monkeypatch):
     monkeypatch.setattr(bench, "bench_versus_torch_ac", lambda updates, rounds, device: calls.append(rounds) or {
         "ours_cnn_gru": {"env_steps_per_s": summary([2.0]), "rollout_s": 1.0, "update_s": 0.5},
         "torch_ac_fps": summary([1.0]), "ratio_of_medians": 2.0})
-    # compiling twice would take minutes; its numbers are tested in test_ppo, its timing is what bench is for
-    timing = {"env_steps_per_s": summary([1.0]), "rollout_s": 1.0, "update_s": 0.5}
-    monkeypatch.setattr(bench, "bench_compiled", lambda preset, updates, device: {
-        m: {"eager": timing, "compiled": timing, "compile_s": 90.0, "ratio_of_medians": 1.0}
-        for m in ("lambert", "lambert-noml")})
     lines = []
     result = run_bench(tmp_path / "bench.json", device="cpu", preset="quick", updates=1, repeats=2, rounds=1,
                        print_fn=lines.append, progress=False)
@@ -40,7 +35,10 @@ def test_bench_runs_on_the_quick_preset_and_writes_json(tmp_path, monkeypatch):
     assert len(jobs["jobs_one_thread_each"]) == jobs["threads"] == saved["threads"]
     assert jobs["summed_ratio"] == sum(jobs["jobs_one_thread_each"]) / jobs["one_job_all_threads"] > 0
     assert saved["subnormals"].startswith("skipped: give --subnormals-run RUN")  # no trained run was named
-    assert any("ratio compiled / eager (medians)" in line for line in lines)
+    roofline = saved["lambert"]["shape_roofline"]  # the update's own matrix products, timed alone
+    assert 0 < roofline["limit_s"] and roofline["share"] == roofline["limit_s"] / roofline["step_s"]
+    assert {"qkv projection", "attention scores QK^T"} <= set(roofline["products"])
+    assert any("of the shape-matched limit" in line for line in lines)
     assert lines == table(result) and len(lines) >= 7
 
 

@@ -231,35 +231,6 @@ def test_warmup_raises_the_learning_rate_linearly_then_holds_it(rollout):
     assert rates == pytest.approx([cfg.ppo.lr * f for f in (0.25, 0.5, 0.75, 1, 1, 1)])
 
 
-def test_the_compiled_forward_gives_the_eager_losses_and_gradients_within_1e_5(rollout):
-    """config.compile: inductor fuses and reorders sums, so not bit for bit; one compiled agent serves both BERT
-    variants (read-out rows [CLS] and the candidates, or [CLS] alone), as a run's acting and update share it."""
-    from lambert_tutorial.runtime import compiled_forward
-
-    torch.manual_seed(1)
-    tokenizer = Tokenizer()
-    small = quick("multitask", "lambert").model
-    small.bert = replace(small.bert, d_model=16, n_heads=2, n_layers=2, d_ff=32)  # fewer kernels to compile
-    agent = make_agent(small, tokenizer)
-    compiled = compiled_forward(agent, enabled=True)
-    for model in ("lambert", "lambert-noml"):
-        cfg = quick("multitask", model)
-        results = []
-        for forward in (agent, compiled):
-            update = PPOUpdate(agent, tokenizer, VARIANTS[model], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0),
-                               forward=forward)
-            loss, terms = update.minibatch_loss(update.samples(rollout))  # the same masked copies: same seed
-            agent.zero_grad()
-            loss.backward()
-            results.append((terms, {name: p.grad.clone() for name, p in agent.named_parameters() if p.grad is not None}))
-        (eager_terms, eager_grads), (terms, grads) = results
-        assert terms.keys() == eager_terms.keys() and grads.keys() == eager_grads.keys()
-        for name in terms:
-            torch.testing.assert_close(terms[name], eager_terms[name], rtol=1e-5, atol=1e-6, msg=f"{model} {name}")
-        for name in grads:
-            torch.testing.assert_close(grads[name], eager_grads[name], rtol=1e-5, atol=1e-6, msg=f"{model} {name}")
-
-
 @pytest.mark.parametrize("time_limit", ["terminal", "bootstrap"])
 def test_the_time_limit_by_hand_as_a_termination_or_bootstrapped(time_limit):
     from lambert_tutorial.rollout import Rollout
