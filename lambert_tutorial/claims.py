@@ -1,8 +1,16 @@
 """The paper's claims against our runs: one row per claim, our numbers, and a verdict computed from them.
 
-Every number is a mean ± 0.5σ over the seeds found (the paper's bands), of the return smoothed over the last 5
-updates at a named step unless the row says otherwise. A verdict is "holds" or "does not hold" by the rule the row
-states; "not tested at this budget" where the runs it needs are missing.
+Every number is a mean over the seeds found with its 95% bootstrap interval over seeds (scipy.stats.bootstrap,
+percentile method), of the return averaged over a window of the budget unless the row says otherwise. Each
+comparison a claim makes is a difference between two models (or a model and a threshold) whose interval either
+lies on the claimed side of 0 ("yes"), on the other side ("no"), or straddles it ("level"). A claim holds when
+every comparison says yes, does not hold when one says no, and is "level" otherwise: a difference inside the noise
+of the seeds is no verdict. With a single seed there is no interval, and the means decide. Attention peak rates
+get binomial (Clopper-Pearson) intervals over observations instead. "not tested at this budget" where the runs a
+claim needs are missing.
+
+With three seeds a bootstrap interval is crude (a resample has 10 distinct means) and narrower than the true
+uncertainty; it is still the honest minimum: a difference it does not separate from 0 is not a finding.
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy import stats
 
 from lambert_tutorial.agents import make_agent
 from lambert_tutorial.config import MODELS, from_dict
@@ -22,9 +31,11 @@ from lambert_tutorial.plots import MODEL_LABELS
 from lambert_tutorial.results import load_per_mission, seed_dirs, smoothed_curve
 from lambert_tutorial.runlog import load_final, read_config
 
-HOLDS, FAILS, UNTESTED = "holds", "does not hold", "not tested at this budget"
+HOLDS, FAILS, LEVEL, UNTESTED = "holds", "does not hold", "level", "not tested at this budget"
+CONFIDENCE = 0.95
+RESAMPLES = 9999
+WINDOW = 0.2  # the share of the budget a windowed comparison averages over (its first or last 20%)
 LAMBERTS = ("lambert", "lambert-noml")
-PEAK_LEVEL = 0.5  # a head "peaks" on a kind of token when its most-attended token is of that kind this often
 
 
 @dataclass
@@ -35,15 +46,45 @@ class Claim:
     verdict: str
 
 
-def band(values) -> tuple[float, float]:
-    """(mean, 0.5σ) over seeds."""
-    values = np.asarray(values, dtype=float)
-    return float(values.mean()), float(0.5 * values.std())
+def interval(*samples, statistic=None) -> tuple[float, float]:
+    """The 95% percentile-bootstrap interval of `statistic` (default: the mean of one sample; the difference of
+    means of two independent samples); the statistic itself, twice, where a sample has fewer than 2 values or no
+    spread (a resample could not differ)."""
+    samples = [np.asarray(x, dtype=float) for x in samples]
+    if statistic is None:
+        statistic = (lambda x, axis=-1: x.mean(axis)) if len(samples) == 1 else \
+            (lambda x, y, axis=-1: x.mean(axis) - y.mean(axis))
+    point = float(statistic(*samples))
+    if any(len(x) < 2 for x in samples) or all(np.ptp(x) == 0 for x in samples):
+        return point, point
+    result = stats.bootstrap(samples, statistic, confidence_level=CONFIDENCE, n_resamples=RESAMPLES,
+                             method="percentile", paired=False, vectorized=True, rng=0)
+    return float(result.confidence_interval.low), float(result.confidence_interval.high)
 
 
 def show(values) -> str:
-    mean, half = band(values)
-    return f"{mean:.2f} ± {half:.2f}"
+    values = np.asarray(values, dtype=float)
+    low, high = interval(values)
+    return f"{values.mean():.2f} [{low:.2f}, {high:.2f}]" if len(values) > 1 else f"{values.mean():.2f}"
+
+
+def direction(above, below=None, threshold: float = 0.0) -> str:
+    """Is mean(above) - mean(below) (or mean(above) - threshold) > 0 beyond the noise: yes, no or level."""
+    low, high = interval(above) if below is None else interval(above, below)
+    if below is None:
+        low, high = low - threshold, high - threshold
+    if low == high:  # no interval: the means decide
+        return "yes" if low > 0 else "no" if low < 0 else "level"
+    return "yes" if low > 0 else "no" if high < 0 else "level"
+
+
+def verdict(directions) -> str:
+    directions = list(directions)
+    return FAILS if "no" in directions else HOLDS if all(d == "yes" for d in directions) else LEVEL
+
+
+def mean(values) -> float:
+    return float(np.mean(values))
 
 
 def smoothed_at(run: Path, step: float) -> float:
@@ -82,50 +123,57 @@ def missing(claim: str, rule: str, what: str) -> Claim:
 
 def scratch_claim(root: Path) -> Claim:
     claim = "From scratch (GoToObject): the lamBERT models start below CNN+GRU and end above it"
-    rule = "holds if both lamBERT means are below CNN+GRU's at 20% of the budget and above it at the end"
+    rule = ("holds if both lamBERT models' mean returns are below CNN+GRU's over the first 20% of the budget and "
+            "above it over the last 20%, each difference beyond its 95% interval over seeds; level if one is inside")
     runs = seed_dirs(root, "scratch")
     if not runs or not reached(runs, MODELS, budget(runs)):
         return missing(claim, rule, "scratch runs of every model, to the end of their budget")
     end = budget(runs)
-    early = 0.2 * end
-    at = {m: {s: [smoothed_at(d, s) for d in runs[m]] for s in (early, end)} for m in MODELS}
-    ours = "; ".join(f"{MODEL_LABELS[m]} {show(at[m][early])} → {show(at[m][end])}" for m in MODELS)
-    ours = f"at {early:,.0f} → {end:,.0f} steps: {ours}{seeds_note(runs, MODELS)}"
-    cnn = {s: band(at["cnn-gru"][s])[0] for s in (early, end)}
-    holds = all(band(at[m][early])[0] < cnn[early] and band(at[m][end])[0] > cnn[end] for m in LAMBERTS)
-    return Claim(claim, ours, rule, HOLDS if holds else FAILS)
+    windows = {"first": (0, WINDOW * end), "last": ((1 - WINDOW) * end, end)}
+    at = {m: {w: [mean_between(d, *span) for d in runs[m]] for w, span in windows.items()} for m in MODELS}
+    ours = "; ".join(f"{MODEL_LABELS[m]} {show(at[m]['first'])} → {show(at[m]['last'])}" for m in MODELS)
+    ours = f"mean over the first → last 20% of {end:,.0f} steps: {ours}{seeds_note(runs, MODELS)}"
+    return Claim(claim, ours, rule, verdict(
+        [direction(at["cnn-gru"]["first"], at[m]["first"]) for m in LAMBERTS] +
+        [direction(at[m]["last"], at["cnn-gru"]["last"]) for m in LAMBERTS]))
 
 
 def multitask_claim(root: Path, low: float = 600_000, high: float = 800_000) -> Claim:
     claim = "Multitask (Fetch + GoToDoor): lamBERT highest at 600–800k steps"
-    rule = "holds if lamBERT's mean return over 600–800k steps is above both others'"
+    rule = "holds if lamBERT's mean return over 600–800k steps is above both others', beyond the 95% intervals"
     runs = seed_dirs(root, "multitask")
     if not runs or not reached(runs, MODELS, high):
         return missing(claim, rule, f"multitask runs of every model, to {high:,.0f} steps")
     means = {m: [mean_between(d, low, high) for d in runs[m]] for m in MODELS}
     ours = "; ".join(f"{MODEL_LABELS[m]} {show(means[m])}" for m in MODELS) + seeds_note(runs, MODELS)
-    top = max(MODELS, key=lambda m: band(means[m])[0])
-    return Claim(claim, f"mean over 600–800k: {ours}", rule, HOLDS if top == "lambert" else FAILS)
+    return Claim(claim, f"mean over 600–800k: {ours}", rule,
+                 verdict(direction(means["lambert"], means[m]) for m in MODELS if m != "lambert"))
 
 
 def per_instruction_claim(root: Path) -> Claim:
     claim = "Per instruction (Fig. 5): lamBERT high on every verb phrase, the others weak on some"
-    rule = "holds if lamBERT's reward is at least each other model's on every verb phrase (means over seeds)"
+    rule = ("does not hold if another model is above lamBERT on some verb phrase beyond the 95% interval over "
+            "seeds; holds if not, and each other model is below lamBERT on some phrase beyond it; level otherwise")
     per_mission = load_per_mission(root)
     if any(m not in per_mission for m in MODELS):
         return missing(claim, rule, "per_mission.json of every multitask model")
-    means = {m: {p: float(np.mean([s[p] for s in seeds])) for p in seeds[0]} for m, seeds in per_mission.items()}
+    values = {m: {p: [s[p] for s in seeds] for p in seeds[0]} for m, seeds in per_mission.items()}
+    means = {m: {p: mean(v) for p, v in phrases.items()} for m, phrases in values.items()}
     worst = {m: min(means[m], key=means[m].get) for m in MODELS}
-    ours = "; ".join(f"{MODEL_LABELS[m]} lowest on \"{worst[m]}\" {means[m][worst[m]]:.2f}" for m in MODELS)
-    holds = all(means["lambert"][p] >= means[m][p] for m in MODELS for p in means["lambert"])
-    return Claim(claim, ours, rule, HOLDS if holds else FAILS)
+    ours = "; ".join(f"{MODEL_LABELS[m]} lowest on \"{worst[m]}\" {show(values[m][worst[m]])}" for m in MODELS)
+    others = [m for m in MODELS if m != "lambert"]
+    against = {m: {p: direction(values["lambert"][p], values[m][p]) for p in values["lambert"]} for m in others}
+    if any(d == "no" for m in others for d in against[m].values()):
+        return Claim(claim, ours, rule, FAILS)
+    return Claim(claim, ours, rule, HOLDS if all("yes" in against[m].values() for m in others) else LEVEL)
 
 
 def transfer_claim(root: Path) -> Claim:
     claim = "Transfer (GoToObject from the multitask model): every model above its scratch curve, lamBERT fastest " \
             "and highest"
-    rule = ("holds if each model's mean return over the transfer budget is above its scratch run's over the same "
-            "steps, and lamBERT's is the highest, both over the budget and at its end")
+    rule = ("holds if each model's mean return over the transfer budget is above its scratch runs' over the same "
+            "steps, and lamBERT's is the highest, over the budget and over its last 20%, each difference beyond its "
+            "95% interval over seeds; level if one is inside")
     transfer, scratch = seed_dirs(root, "transfer"), seed_dirs(root, "scratch")
     if not transfer or not reached(transfer, MODELS, budget(transfer)):
         return missing(claim, rule, "transfer runs of every model, to the end of their budget")
@@ -134,21 +182,20 @@ def transfer_claim(root: Path) -> Claim:
         return missing(claim, rule, f"scratch runs of every model, to the transfer budget of {end:,} steps")
     area = {m: [mean_between(d, 0, end) for d in transfer[m]] for m in MODELS}
     base = {m: [mean_between(d, 0, end) for d in scratch[m]] for m in MODELS}
-    final = {m: [smoothed_at(d, end) for d in transfer[m]] for m in MODELS}
-    ours = "; ".join(f"{MODEL_LABELS[m]} {show(area[m])} (scratch {show(base[m])}), at the end {show(final[m])}"
+    final = {m: [mean_between(d, (1 - WINDOW) * end, end) for d in transfer[m]] for m in MODELS}
+    ours = "; ".join(f"{MODEL_LABELS[m]} {show(area[m])} (scratch {show(base[m])}), last 20% {show(final[m])}"
                      for m in MODELS)
-    mean = lambda x: band(x)[0]
-    holds = (all(mean(area[m]) > mean(base[m]) for m in MODELS)
-             and max(MODELS, key=lambda m: mean(area[m])) == "lambert"
-             and max(MODELS, key=lambda m: mean(final[m])) == "lambert")
+    others = [m for m in MODELS if m != "lambert"]
+    directions = ([direction(area[m], base[m]) for m in MODELS] + [direction(area["lambert"], area[m]) for m in others]
+                  + [direction(final["lambert"], final[m]) for m in others])
     return Claim(claim, f"mean over 0–{end:,.0f} steps: {ours}{seeds_note(transfer, MODELS)}", rule,
-                 HOLDS if holds else FAILS)
+                 verdict(directions))
 
 
 def reading_claim(root: Path) -> Claim:
     claim = "(Ours, not the paper's) each model reads its instruction: counterfactual gap on both multitask tasks"
-    rule = "holds if every model's gap (return under the true mission minus under another of the scene) is >= 0.2 " \
-           "on each task"
+    rule = ("holds if every model's gap (return under the true mission minus under another of the scene) is above "
+            "0.2 on each task beyond the 95% interval over seeds; does not hold if one is below it beyond it")
     gaps: dict[str, dict[str, list[float]]] = {}
     for model, dirs in seed_dirs(root, "multitask").items():
         for d in dirs:
@@ -159,8 +206,7 @@ def reading_claim(root: Path) -> Claim:
         return missing(claim, rule, "per_mission.json of every multitask model")
     ours = "; ".join(f"{MODEL_LABELS[m]} " + ", ".join(f"{t.split('-')[0]} {show(g)}" for t, g in gaps[m].items())
                      for m in MODELS)
-    holds = all(band(g)[0] >= 0.2 for m in MODELS for g in gaps[m].values())
-    return Claim(claim, ours, rule, HOLDS if holds else FAILS)
+    return Claim(claim, ours, rule, verdict(direction(g, threshold=0.2) for m in MODELS for g in gaps[m].values()))
 
 
 ATTENTION_KINDS = {"type_on_object_or_door": "a type head peaks on objects and doors",
@@ -168,11 +214,18 @@ ATTENTION_KINDS = {"type_on_object_or_door": "a type head peaks on objects and d
                    "word_on_color_word": "a word head peaks on the color word"}
 
 
+def rate_interval(rate: float, n: int) -> tuple[float, float]:
+    """The 95% Clopper-Pearson interval of a rate measured on `n` observations."""
+    ci = stats.binomtest(round(rate * n), n).proportion_ci(confidence_level=CONFIDENCE)
+    return float(ci.low), float(ci.high)
+
+
 def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
     """Three rows, one per kind of head of Fig. 6."""
     claims = [f"Attention (Fig. 6, layer {layer + 1}): {text}" for text in ATTENTION_KINDS.values()]
-    rule = (f"holds if some head of the finished multitask lamBERT (seed 0) peaks there in >= {PEAK_LEVEL:.0%} of "
-            f"the observations of a random walk and more often than any head of the same network untrained")
+    rule = ("holds if the best head of the finished multitask lamBERT (seed 0) peaks there more often than the best "
+            "head of the same network untrained and than chance, its 95% Clopper-Pearson interval over the "
+            "observations of a random walk above both; does not hold if below the untrained one's; level otherwise")
     runs = seed_dirs(root, "multitask").get("lambert")
     if not runs or not load_final(runs[0])["complete"]:
         return [missing(c, rule, "the finished multitask lamBERT") for c in claims]
@@ -182,11 +235,13 @@ def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
     trained, before = (attention_peaks(a, tokenizer, cfg.env_ids, layer=layer) for a in (agent, untrained))
     rows = []
     for claim, kind in zip(claims, ATTENTION_KINDS):
-        heads = trained[kind]["per_head"]
+        heads, n, chance = trained[kind]["per_head"], trained[kind]["observations"], trained[kind]["chance"]
         best, ref = max(heads), max(before[kind]["per_head"])
-        ours = (f"best head {heads.index(best) + 1}: {best:.2f} of {trained[kind]['observations']} observations "
-                f"(untrained best {ref:.2f}, chance {trained[kind]['chance']:.2f})")
-        rows.append(Claim(claim, ours, rule, HOLDS if best >= PEAK_LEVEL and best > ref else FAILS))
+        (low, high), (ref_low, ref_high) = rate_interval(best, n), rate_interval(ref, before[kind]["observations"])
+        ours = (f"best head {heads.index(best) + 1}: {best:.2f} [{low:.2f}, {high:.2f}] of {n} observations "
+                f"(untrained best {ref:.2f} [{ref_low:.2f}, {ref_high:.2f}], chance {chance:.2f})")
+        above = low > max(ref_high, chance)
+        rows.append(Claim(claim, ours, rule, HOLDS if above else FAILS if high < ref_low else LEVEL))
     return rows
 
 

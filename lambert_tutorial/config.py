@@ -241,6 +241,11 @@ def apply_override(cfg: ExperimentConfig, assignment: str) -> None:
     setattr(target, leaf, _parse_value(text.strip(), hints[leaf], name))
 
 
+# Fields added after runs were trained without them, and the behaviour those runs had: a config.json that lacks the
+# field reads as that, not as today's default (a resumed run keeps its semantics, a shipped run is described as run).
+BEFORE_ITS_FIELD = {("PPOConfig", "time_limit"): "bootstrap"}
+
+
 def to_dict(cfg: ExperimentConfig) -> dict:
     """Plain dict for config.json."""
     return asdict(cfg)
@@ -252,6 +257,8 @@ def from_dict(data: dict, cls: type = ExperimentConfig):
     kwargs = {}
     for f in fields(cls):
         if f.name not in data:
+            if (cls.__name__, f.name) in BEFORE_ITS_FIELD:  # a config.json older than the field ran the old way
+                kwargs[f.name] = BEFORE_ITS_FIELD[cls.__name__, f.name]
             continue
         value, hint = data[f.name], hints[f.name]
         if is_dataclass(hint):

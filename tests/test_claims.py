@@ -2,13 +2,14 @@
 
 import csv
 import json
+import re
 
 import pytest
 import torch
 
 import lambert_tutorial.claims as claims
 from lambert_tutorial.agents import AgentOutput
-from lambert_tutorial.claims import FAILS, HOLDS, UNTESTED, claims_table
+from lambert_tutorial.claims import FAILS, HOLDS, LEVEL, UNTESTED, claims_table
 from lambert_tutorial.config import preset_config, to_dict
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, N_ACTIONS
 from lambert_tutorial.experiments import run_dir, train
@@ -46,19 +47,30 @@ def row_of(lines, text):
 
 def test_scratch_holds_when_the_lamberts_start_below_and_end_above_cnn_gru(tmp_path):
     for seed in range(3):
-        fake_run(tmp_path, "scratch", "lambert", seed, rising(0.0, 0.9))
-        fake_run(tmp_path, "scratch", "lambert-noml", seed, rising(0.0, 0.85))
+        fake_run(tmp_path, "scratch", "lambert", seed, rising(0.01 * seed, 0.9 + 0.01 * seed))
+        fake_run(tmp_path, "scratch", "lambert-noml", seed, rising(0.0, 0.85 - 0.01 * seed))
         fake_run(tmp_path, "scratch", "cnn-gru", seed, rising(0.5, 0.6))
-    assert claims.scratch_claim(tmp_path).verdict == HOLDS
-    assert "→ 0.86 ± 0.00" in claims.scratch_claim(tmp_path).ours  # the last 5 updates of the ramp to 0.9
+    c = claims.scratch_claim(tmp_path)
+    assert c.verdict == HOLDS
+    # the last 20% of the ramps to 0.90, 0.91, 0.92 (updates 40-50): 0.81, 0.82, 0.83, and their bootstrap interval
+    assert re.search(r"lamBERT \(prop\.\) 0\.09 \[0\.08, 0\.10\] → 0\.82 \[0\.81, 0\.83\]", c.ours), c.ours
 
 
 def test_scratch_does_not_hold_when_cnn_gru_ends_above(tmp_path):
     for seed in range(3):
         for model in ("lambert", "lambert-noml"):
-            fake_run(tmp_path, "scratch", model, seed, rising(0.0, 0.5))
+            fake_run(tmp_path, "scratch", model, seed, rising(0.0, 0.5 + 0.01 * seed))
         fake_run(tmp_path, "scratch", "cnn-gru", seed, rising(0.3, 0.9))
     assert claims.scratch_claim(tmp_path).verdict == FAILS
+
+
+def test_scratch_is_level_when_an_end_difference_is_inside_the_noise_of_the_seeds(tmp_path):
+    for seed, end in enumerate((0.5, 0.7, 0.9)):  # lamBERT's seeds spread around CNN+GRU's end
+        for model in ("lambert", "lambert-noml"):
+            fake_run(tmp_path, "scratch", model, seed, rising(0.0, end))
+        fake_run(tmp_path, "scratch", "cnn-gru", seed, rising(0.4, 0.62 + 0.01 * seed))
+    c = claims.scratch_claim(tmp_path)
+    assert c.verdict == LEVEL, c.ours
 
 
 def test_a_missing_model_or_an_unfinished_run_leaves_the_claim_untested(tmp_path):
@@ -137,16 +149,19 @@ def test_the_attention_rows_need_a_finished_run_and_compare_with_the_untrained_n
     cfg = preset_config("quick", "multitask", "lambert", 0)
     assert all(c.verdict == UNTESTED for c in claims.attention_claims(tmp_path))
     train(cfg, tmp_path, progress=False)
-    calls = []
+    calls, observations = [], [1000]
 
     def fake_peaks(agent, tokenizer, env_ids, layer):
         calls.append(agent)
-        level = 0.9 if len(calls) == 1 else 0.6  # the trained model first, then the untrained one
-        return {k: {"per_head": [0.1, level], "chance": 0.05, "observations": 10} for k in claims.ATTENTION_KINDS}
+        level = 0.9 if len(calls) % 2 else 0.6  # the trained model first, then the untrained one
+        return {k: {"per_head": [0.1, level], "chance": 0.05, "observations": observations[0]}
+                for k in claims.ATTENTION_KINDS}
 
     monkeypatch.setattr(claims, "attention_peaks", fake_peaks)
     rows = claims.attention_claims(tmp_path)
-    assert [c.verdict for c in rows] == [HOLDS] * 3 and "best head 2: 0.90" in rows[0].ours
+    assert [c.verdict for c in rows] == [HOLDS] * 3 and "best head 2: 0.90 [0.88, 0.92]" in rows[0].ours
+    observations[0] = 10  # 9 of 10 against 6 of 10: inside the binomial intervals
+    assert [c.verdict for c in claims.attention_claims(tmp_path)] == [LEVEL] * 3
     assert not all(torch.equal(a, b) for a, b in zip(calls[0].state_dict().values(), calls[1].state_dict().values()))
 
 

@@ -36,3 +36,12 @@ def test_the_shipped_proof_run_trained_with_the_chosen_values_and_reads_both_tas
     with open(PROOF_RUN / "log.csv", newline="") as f:
         mask_loss = [float(r["loss_mask"]) for r in csv.DictReader(f)]
     assert len(mask_loss) == 100 and mask_loss[-1] < mask_loss[0] / 2  # the mask loss falls
+
+
+def test_a_config_json_older_than_the_time_limit_field_reads_as_the_bootstrapped_runs_it_describes():
+    from lambert_tutorial.config import from_dict, quick, to_dict
+
+    data = to_dict(quick())
+    assert from_dict(data).ppo.time_limit == "terminal"  # today's default, recorded
+    del data["ppo"]["time_limit"]
+    assert from_dict(data).ppo.time_limit == "bootstrap"  # how every run before the field was trained

@@ -46,3 +46,11 @@ def test_each_shipped_run_is_finished_evaluated_and_keeps_only_its_final_weights
 def test_the_shipped_results_stay_under_40_mb():
     size = sum(f.stat().st_size for f in SHIPPED.parent.rglob("*") if f.is_file())
     assert size < 40 * 2**20, f"results/ is {size / 2**20:.1f} MB"
+
+
+def test_the_readmes_claims_table_is_what_claims_prints_for_the_shipped_runs():
+    from lambert_tutorial.claims import claims_table
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    shown = readme.split("<!-- claims table -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    assert shown == claims_table(Path(__file__).resolve().parents[1] / "results" / "small")
