@@ -22,6 +22,7 @@ from tqdm.auto import tqdm
 
 from lambert_tutorial.config import MODELS
 from lambert_tutorial.health import is_collapsed
+from lambert_tutorial.runlock import RunError
 from lambert_tutorial.sweep import Job, run_job
 
 PRESET = "small"  # its multitask budget, 806,400 steps, covers the first sweep's collapses (266k-490k steps)
@@ -65,8 +66,10 @@ def run_dir_of(out: Path, point: Point, job: Job) -> Path:
 def tune(out: Path, models=MODELS, seeds=SEEDS, jobs: int = 1, progress: bool = True, command: str | None = None,
          episodes: int = EVAL_EPISODES) -> list[Path]:
     """Train and evaluate every run of the grid, `jobs` at a time with 1/jobs of the threads each (finished runs
-    are skipped, unfinished ones resume)."""
+    are skipped, unfinished ones resume). A run that fails does not stop the others; RunError names them all at
+    the end."""
     plan = tuning_jobs(models, seeds)
+    failed: dict[str, str] = {}
     threads = max(1, torch.get_num_threads() // jobs)
     work = partial(run_job, preset=PRESET, episodes=episodes, command=command, weights_only=True, threads=threads)
     runs, pending, running = [], list(plan), {}
@@ -80,10 +83,16 @@ def tune(out: Path, models=MODELS, seeds=SEEDS, jobs: int = 1, progress: bool = 
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
                 point, job = running.pop(future)
-                runs.append(future.result())
-                bar.write(f"finished {point.name} {job}")
+                try:
+                    runs.append(future.result())
+                    bar.write(f"finished {point.name} {job}")
+                except Exception as e:  # noqa: BLE001 (any failure of one run: reported with the others at the end)
+                    failed[f"{point.name} {job}"] = f"{type(e).__name__}: {e}"
+                    bar.write(f"failed {point.name} {job}: {failed[f'{point.name} {job}']}")
                 bar.update()
     bar.close()
+    if failed:
+        raise RunError("; ".join(f"{name} ({why})" for name, why in failed.items()))
     return runs
 
 

@@ -26,3 +26,36 @@ def test_the_rule_takes_the_best_mean_skips_collapsed_points_and_breaks_ties_to_
     assert select({a: [summary(0.1, True)] * 2, c: [summary(0.2, True)] * 2}) == c  # all collapsed: best of them
     assert select({a: [summary(0.795)] * 2, c: [summary(0.80)] * 2}) == a  # within 0.01: the lower lr
     assert select({a: [summary(0.80)] * 2, b: [summary(0.795)] * 2, d: [summary(0.5)] * 2}) == b  # then larger B
+
+
+def test_the_report_lists_every_run_and_names_the_choice_once_every_point_has_both_seeds(tmp_path):
+    import csv
+    import json
+
+    from lambert_tutorial.sweep import Job
+    from lambert_tutorial.tuning import SETTING, report, run_dir_of
+
+    columns = ["update", "step", "return_mean", "wall_s", "repr_spread", "pi_spread", "value_spread", "mission_tv",
+               "max_sublayer_norm", "kl_floor", "approx_kl", "entropy"]
+
+    def fake(point, seed, level, collapsed=False):
+        run = run_dir_of(tmp_path, point, Job(SETTING, "cnn-gru", seed))
+        run.mkdir(parents=True)
+        spread = 0.0 if collapsed else 0.1
+        with open(run / "log.csv", "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(columns)
+            writer.writerows([u, u * 8064, level, 60.0 * u, 1.0, spread, spread, 0.2, "", 0.0, 0.01, 1.0]
+                             for u in range(1, 11))
+        (run / "per_mission.json").write_text(json.dumps({}))
+
+    for i, point in enumerate(GRID):
+        for seed in SEEDS:
+            if point != GRID[-1] or seed == SEEDS[0]:  # the last point has one seed only
+                fake(point, seed, 0.5 + 0.1 * i, collapsed=(i == 2))
+    lines = report(tmp_path, ("cnn-gru",))
+    assert len(lines) == 2 + 2 * len(GRID) - 1 and not any("chosen" in line for line in lines)
+    assert sum("| yes |" in line for line in lines) == 2  # the collapsed point's two seeds
+    fake(GRID[-1], SEEDS[1], 0.5 + 0.1 * 3)
+    chosen = report(tmp_path, ("cnn-gru",))[-1]
+    assert chosen.startswith(f"| **cnn-gru: chosen** | **{GRID[-1].lr:g}** | **{GRID[-1].minibatch_size}** |")
