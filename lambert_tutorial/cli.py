@@ -12,7 +12,7 @@ from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli_args import (Parser, add_common, command, env_id, existing_dir, gif_file, non_negative_float,
                                        positive_int, writable_dir)
 from lambert_tutorial.commands import (EVAL_EPISODES, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare, cmd_demo,
-                                       cmd_evaluate, cmd_figures, cmd_reproduce, cmd_summarize, cmd_train, cmd_tune,
+                                       cmd_evaluate, cmd_figures, cmd_health, cmd_reproduce, cmd_summarize, cmd_train, cmd_tune,
                                        cmd_visualize)
 from lambert_tutorial.config import MODELS, PRESETS, SETTINGS
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT
@@ -97,6 +97,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=writable_dir, required=True, help="directory for the figures")
     p.add_argument("--include-unfinished", action="store_true",
                    help="draw the curves of runs still training too (default: finished runs only)")
+
+    p = command(commands, "health", "is a run's network still responding to what it sees and is told: the health "
+                "measures of its log (health.py) on one rollout of its final model, and whether they read as a collapse",
+                "lambert-tutorial health --run results/small/multitask/lambert-noml/seed0", cmd_health)
+    p.add_argument("--run", nargs="+", type=existing_dir, required=True, help="run directories (checkpoint or weights)")
+    add_common(p)
 
     p = command(commands, "summarize", "a run's smoothed return curve and when it first reaches a level",
                 "lambert-tutorial summarize --run runs/scratch/cnn-gru/seed0 --level 0.8", cmd_summarize)

@@ -10,7 +10,7 @@ import torch
 from lambert_tutorial.agents import VARIANTS, count_parameters, make_agent
 from lambert_tutorial.config import ModelConfig, apply_override, preset_config
 from lambert_tutorial.envs import make_vector_env
-from lambert_tutorial.runtime import seed_everything
+from lambert_tutorial.runtime import resolve_device, seed_everything
 from lambert_tutorial.tensorboard_log import require_tensorboard
 from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
 
@@ -56,6 +56,23 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         sweep(args.preset, args.out, jobs=args.jobs or default_jobs(), **options)
     for path in make_figures(args.out, args.out / "figures"):
         print(f"wrote {path}")
+    return 0
+
+
+def cmd_health(args: argparse.Namespace) -> int:
+    from lambert_tutorial.evaluate import health_on_a_rollout, load_run
+    from lambert_tutorial.health import HEALTH_COLUMNS
+
+    device = resolve_device(args.device)
+    print("| run | " + " | ".join(HEALTH_COLUMNS) + " | collapsed |")
+    print("|---" * (len(HEALTH_COLUMNS) + 2) + "|")
+    for run in args.run:
+        cfg, agent, tokenizer = load_run(run, device)
+        seed_everything(cfg.seed)
+        with torch.no_grad():
+            health = health_on_a_rollout(cfg, agent, tokenizer, device)
+        cells = [f"{health[k]:.2g}" for k in HEALTH_COLUMNS] + ["**yes**" if health["collapsed"] else "no"]
+        print(f"| {run} | " + " | ".join(cells) + " |")
     return 0
 
 

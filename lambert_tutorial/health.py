@@ -76,9 +76,12 @@ def representation_health(agent: nn.Module, tokenizer: Tokenizer, input_ids: tor
     finally:
         remove()
     pi = out.logits.float().softmax(-1)
-    differs = (told != ids).any(1)  # an env that kept its mission tells nothing about reading
-    told_out = agent(tokenizer.from_ids(told[differs]), read_out=cls_only(tokenizer.from_ids(told[differs])))
-    mission_tv = total_variation(pi[differs], told_out.logits.float().softmax(-1))
+    differs = (told != ids).any(1)  # an env still in the same episode, or told the same mission, tells nothing
+    mission_tv = torch.empty(0)
+    if differs.any():
+        told_tokens = tokenizer.from_ids(told[differs])
+        told_pi = agent(told_tokens, read_out=cls_only(told_tokens)).logits.float().softmax(-1)
+        mission_tv = total_variation(pi[differs], told_pi)
     return {
         "repr_spread": out.features.float().std(0).mean().item(),
         "pi_spread": total_variation(pi, pi.mean(0, keepdim=True)).mean().item(),

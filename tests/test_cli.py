@@ -248,3 +248,23 @@ def test_the_console_script_prints_the_same_help_as_the_parser():
         with contextlib.redirect_stdout(text), contextlib.suppress(SystemExit):
             build_parser().parse_args(["train", "--help"])
     assert result.stdout == text.getvalue() and "--setting" in result.stdout
+
+
+def test_health_prints_a_row_per_run_with_its_measures_and_collapse_verdict(tmp_path, capsys):
+    import torch
+
+    from lambert_tutorial.health import HEALTH_COLUMNS
+    from lambert_tutorial.runlog import load_checkpoint, save_checkpoint
+
+    for model in ("lambert", "cnn-gru"):
+        assert main(["train", "--setting", "scratch", "--model", model, "--preset", "quick", "--out", str(tmp_path)]) == 0
+    dead = tmp_path / "scratch" / "lambert" / "seed0"
+    state = load_checkpoint(dead / "checkpoint.pt")
+    for name in ("encoder.layers.2.norm2.weight", "encoder.layers.2.norm2.bias"):  # every input: the same [CLS]
+        state["agent"][name] = torch.zeros_like(state["agent"][name])
+    save_checkpoint(dead / "checkpoint.pt", state)
+    capsys.readouterr()
+    assert main(["health", "--run", str(dead), str(tmp_path / "scratch" / "cnn-gru" / "seed0")]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0] == "| run | " + " | ".join(HEALTH_COLUMNS) + " | collapsed |" and len(lines) == 4
+    assert lines[2].startswith(f"| {dead} |") and lines[2].endswith("| **yes** |") and lines[3].endswith("| no |")
