@@ -71,7 +71,7 @@ def cmd_health(args: argparse.Namespace) -> int:
         seed_everything(cfg.seed)
         with torch.no_grad():
             health = health_on_a_rollout(cfg, agent, tokenizer, device)
-        cells = [f"{health[k]:.2g}" for k in HEALTH_COLUMNS] + ["**yes**" if health["collapsed"] else "no"]
+        cells = [f"{health[k]:.2g}" if k in health else "—" for k in HEALTH_COLUMNS] + ["**yes**" if health["collapsed"] else "no"]
         print(f"| {run} | " + " | ".join(cells) + " |")
     return 0
 

@@ -67,7 +67,8 @@ def sublayer_outputs(agent: nn.Module) -> tuple[list[torch.Tensor], Callable[[],
 
 @torch.no_grad()
 def representation_health(agent: nn.Module, tokenizer: Tokenizer, input_ids: torch.Tensor) -> dict[str, float]:
-    """repr_spread, pi_spread, value_spread, mission_tv and max_sublayer_norm on a rollout's tokens (T, N, L)."""
+    """repr_spread, pi_spread, value_spread, mission_tv and max_sublayer_norm on a rollout's tokens (T, N, L);
+    mission_tv is left out where no probe observation was told another mission, max_sublayer_norm for CNN+GRU."""
     device = next(agent.parameters()).device
     ids, told = (t.to(device) for t in probe_ids(input_ids, tokenizer.language_start))
     seen, remove = sublayer_outputs(agent)
@@ -82,13 +83,16 @@ def representation_health(agent: nn.Module, tokenizer: Tokenizer, input_ids: tor
         told_tokens = tokenizer.from_ids(told[differs])
         told_pi = agent(told_tokens, read_out=cls_only(told_tokens)).logits.float().softmax(-1)
         mission_tv = total_variation(pi[differs], told_pi)
-    return {
+    health = {
         "repr_spread": out.features.float().std(0).mean().item(),
         "pi_spread": total_variation(pi, pi.mean(0, keepdim=True)).mean().item(),
         "value_spread": out.value.float().std().item(),
-        "mission_tv": mission_tv.mean().item() if len(mission_tv) else float("nan"),
-        "max_sublayer_norm": max((s.float().norm(dim=-1).mean().item() for s in seen), default=float("nan")),
     }
+    if len(mission_tv):  # left out (an empty cell of the log) where it cannot be measured
+        health["mission_tv"] = mission_tv.mean().item()
+    if seen:
+        health["max_sublayer_norm"] = max(s.float().norm(dim=-1).mean().item() for s in seen)
+    return health
 
 
 @torch.no_grad()

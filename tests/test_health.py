@@ -1,7 +1,5 @@
 """Run health (health.py): a collapsed network reads as collapsed and a fresh one does not; the ratio floor."""
 
-import math
-
 import pytest
 import torch
 
@@ -87,11 +85,11 @@ def test_the_ratio_floor_comes_from_the_masking_alone(tokenizer, model):
 def test_cnn_gru_has_no_sublayers_and_its_features_are_read(tokenizer):
     agent = fresh("cnn-gru", tokenizer)
     health = representation_health(agent, tokenizer, rollout_of(agent, tokenizer).input_ids)
-    assert math.isnan(health["max_sublayer_norm"]) and health["repr_spread"] > 0 and not is_collapsed(health)
+    assert "max_sublayer_norm" not in health and health["repr_spread"] > 0 and not is_collapsed(health)
 
 
 def test_a_rollout_in_which_no_env_changed_its_mission_has_no_mission_tv(tokenizer):
     agent = fresh("lambert", tokenizer)
     ids = rollout_of(agent, tokenizer).input_ids[:1].expand(10, -1, -1)  # one step's observations, ten times
     health = representation_health(agent, tokenizer, ids)
-    assert math.isnan(health["mission_tv"]) and health["value_spread"] > 0
+    assert "mission_tv" not in health and health["value_spread"] > 0
