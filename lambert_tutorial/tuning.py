@@ -8,6 +8,7 @@ run_job (resumable, evaluated, final weights only) with the point's values as --
 from __future__ import annotations
 
 import csv
+import json
 import math
 import multiprocessing
 import statistics
@@ -127,8 +128,9 @@ def select(summaries: dict[Point, list[dict]]) -> Point:
 def report(out: Path, models=MODELS) -> list[str]:
     """The protocol's table, markdown: one row per run that has a log (finished or not), then each model's choice
     by the rule where all its points have finished both seeds."""
-    lines = ["| model | lr | B | seed | updates | return, last 20% | collapsed | [CLS] spread | pi spread | "
-             "mission TV | max sublayer norm | kl floor | approx_kl | wall h |", "|" + "---|" * 14]
+    lines = ["| model | lr | B | seed | updates | return, last 20% | gap (evaluate) | collapsed | repr spread | "
+             "pi spread | mission TV | max sublayer norm | kl floor | approx_kl | wall h |", "|" + "---|" * 15]
+    number = lambda v: "—" if v is None or math.isnan(v) else f"{v:.2g}"
     for model in models:
         finished: dict[Point, list[dict]] = {}
         for point in GRID:
@@ -138,14 +140,17 @@ def report(out: Path, models=MODELS) -> list[str]:
                     continue
                 s = run_summary(run)
                 e = s["end"]
+                evaluated = (run / "per_mission.json").exists()
+                gaps = json.loads((run / "per_mission.json").read_text())["per_task"] if evaluated else {}
+                gap = " / ".join(f"{t.split('-')[0]} {v['gap']:+.2f}" for t, v in gaps.items()) or "—"
                 cells = [model, f"{point.lr:g}", point.minibatch_size, seed, s["updates"], f"{s['last_return']:.3f}",
-                         "yes" if s["collapsed"] else "no", *(f"{e[k]:.2g}" for k in (
+                         gap, "yes" if s["collapsed"] else "no", *(number(e[k]) for k in (
                              "repr_spread", "pi_spread", "mission_tv", "max_sublayer_norm", "kl_floor", "approx_kl")),
                          f"{s['wall_s'] / 3600:.2f}"]
                 lines.append("| " + " | ".join(map(str, cells)) + " |")
-                if (run / "per_mission.json").exists():
+                if evaluated:
                     finished.setdefault(point, []).append(s)
         if len(finished) == len(GRID) and all(len(v) == len(SEEDS) for v in finished.values()):
             chosen = select(finished)
-            lines.append(f"| **{model}: chosen** | **{chosen.lr:g}** | **{chosen.minibatch_size}** |" + " |" * 11)
+            lines.append(f"| **{model}: chosen** | **{chosen.lr:g}** | **{chosen.minibatch_size}** |" + " |" * 12)
     return lines

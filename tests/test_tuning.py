@@ -47,7 +47,7 @@ def test_the_report_lists_every_run_and_names_the_choice_once_every_point_has_bo
             writer.writerow(columns)
             writer.writerows([u, u * 8064, level, 60.0 * u, 1.0, spread, spread, 0.2, "", 0.0, 0.01, 1.0]
                              for u in range(1, 11))
-        (run / "per_mission.json").write_text(json.dumps({}))
+        (run / "per_mission.json").write_text(json.dumps({"per_task": {"GoToDoor-5x5": {"gap": 0.5}}}))
 
     for i, point in enumerate(GRID):
         for seed in SEEDS:
