@@ -34,6 +34,7 @@ SEEDS = (100, 101)  # apart from the sweep's seeds 0-2, so that the sweep's runs
 LAST_SHARE = 0.2  # the selection reads the last 20% of the budget
 TIE = 0.01  # mean returns closer than this are a tie: the lower lr wins, then the larger B (fewer steps)
 EVAL_EPISODES = 1000
+FOLLOWUP_SEEDS = {"cnn-gru": (100, 101, 102), "bert": (100,)}  # the time limit and transfer at the chosen point
 
 
 @dataclass(frozen=True, order=True)
@@ -64,37 +65,87 @@ def run_dir_of(out: Path, point: Point, job: Job) -> Path:
     return Path(out) / point.name / job.setting / job.model / f"seed{job.seed}"
 
 
-def tune(out: Path, models=MODELS, seeds=SEEDS, jobs: int = 1, progress: bool = True, command: str | None = None,
-         episodes: int = EVAL_EPISODES) -> list[Path]:
-    """Train and evaluate every run of the grid, `jobs` at a time with 1/jobs of the threads each (finished runs
-    are skipped, unfinished ones resume). A run that fails does not stop the others; RunError names them all at
-    the end."""
-    plan = tuning_jobs(models, seeds)
-    failed: dict[str, str] = {}
+@dataclass(frozen=True)
+class Task:
+    """One run of the protocol: OUT/<directory>/<setting>/<model>/seed<S>, the preset with `overrides`."""
+
+    directory: str
+    job: Job
+    overrides: tuple[str, ...]
+
+    def __str__(self) -> str:
+        return f"{self.directory} {self.job}"
+
+
+def followup_tasks(chosen: dict[str, Point]) -> tuple[list[Task], list[Task]]:
+    """What the protocol measures at each model's chosen point, in two rounds (multitask runs, then the transfer
+    runs that start from them): the time limit bootstrapped (<point>_bootstrap), and transfer with the multitask
+    critic carried over (<point>/transfer) and reset (<point>_reset/transfer). CNN+GRU on three seeds, the
+    BERT models on one."""
+    multitask, transfer = [], []
+    for model, point in chosen.items():
+        for seed in FOLLOWUP_SEEDS["cnn-gru" if model == "cnn-gru" else "bert"]:
+            if seed not in SEEDS:  # the grid trained the others at this point already
+                multitask.append(Task(point.name, Job(SETTING, model, seed), point.overrides))
+            multitask.append(Task(f"{point.name}_bootstrap", Job(SETTING, model, seed),
+                                  (*point.overrides, "ppo.time_limit=bootstrap")))
+            transfer.append(Task(point.name, Job("transfer", model, seed), point.overrides))
+            transfer.append(Task(f"{point.name}_reset", Job("transfer", model, seed),
+                                 (*point.overrides, "transfer_value_head=reset")))
+    return multitask, transfer
+
+
+def run_tasks(out: Path, tasks: list[Task], jobs: int, progress: bool, desc: str, **job_options) -> list[Path]:
+    """Train and evaluate `tasks`, `jobs` at a time with 1/jobs of the threads each (finished runs are skipped,
+    unfinished ones resume). A run that fails does not stop the others; RunError names them all at the end."""
     threads = max(1, torch.get_num_threads() // jobs)
-    work = partial(run_job, preset=PRESET, episodes=episodes, command=command, weights_only=True, threads=threads)
-    runs, pending, running = [], list(plan), {}
-    bar = tqdm(total=len(plan), unit="run", desc=f"tuning ({jobs} jobs x {threads} threads)", disable=not progress)
+    work = partial(run_job, preset=PRESET, weights_only=True, threads=threads, **job_options)
+    runs, pending, running, failed = [], list(tasks), {}, {}
+    bar = tqdm(total=len(tasks), unit="run", desc=f"{desc} ({jobs} jobs x {threads} threads)", disable=not progress)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                              max_tasks_per_child=1) as pool:
         while pending or running:
             while pending and len(running) < jobs:
-                point, job = pending.pop(0)
-                running[pool.submit(work, job, out=Path(out) / point.name, overrides=point.overrides)] = (point, job)
+                task = pending.pop(0)
+                running[pool.submit(work, task.job, out=Path(out) / task.directory, overrides=task.overrides)] = task
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
-                point, job = running.pop(future)
+                task = running.pop(future)
                 try:
                     runs.append(future.result())
-                    bar.write(f"finished {point.name} {job}")
+                    bar.write(f"finished {task}")
                 except Exception as e:  # noqa: BLE001 (any failure of one run: reported with the others at the end)
-                    failed[f"{point.name} {job}"] = f"{type(e).__name__}: {e}"
-                    bar.write(f"failed {point.name} {job}: {failed[f'{point.name} {job}']}")
+                    failed[str(task)] = f"{type(e).__name__}: {e}"
+                    bar.write(f"failed {task}: {failed[str(task)]}")
                 bar.update()
     bar.close()
     if failed:
         raise RunError("; ".join(f"{name} ({why})" for name, why in failed.items()))
     return runs
+
+
+def tune(out: Path, models=MODELS, seeds=SEEDS, jobs: int = 1, progress: bool = True, command: str | None = None,
+         episodes: int = EVAL_EPISODES) -> list[Path]:
+    """The whole protocol: the grid; then, for each model whose grid has finished, its choice and the runs that
+    measure the time limit and the transfer critic there (followup_tasks)."""
+    options = dict(episodes=episodes, command=command)
+    grid = [Task(point.name, job, point.overrides) for point, job in tuning_jobs(models, seeds)]
+    runs = run_tasks(out, grid, jobs, progress, "tuning grid", **options)
+    chosen = {model: choice for model in models if (choice := choice_of(out, model)) is not None}
+    multitask, transfer = followup_tasks(chosen)
+    runs += run_tasks(out, multitask, jobs, progress, "at the chosen points, multitask", **options)
+    link_reset_sources(out, transfer)
+    return runs + run_tasks(out, transfer, jobs, progress, "at the chosen points, transfer", **options)
+
+
+def link_reset_sources(out: Path, transfer: list[Task]) -> None:
+    """A reset transfer starts from the chosen point's own multitask runs: <point>_reset/multitask is a relative
+    link to <point>/multitask, where transfer looks for them."""
+    for task in transfer:
+        source = Path(out) / task.directory / "multitask"
+        if task.directory.endswith("_reset") and not source.is_symlink():
+            source.parent.mkdir(parents=True, exist_ok=True)
+            source.symlink_to(Path("..") / task.directory.removesuffix("_reset") / "multitask")
 
 
 def log_rows(run: Path) -> list[dict[str, float]]:
@@ -125,6 +176,24 @@ def select(summaries: dict[Point, list[dict]]) -> Point:
     return min((p for p, m in means.items() if m >= best - TIE), key=lambda p: (p.lr, -p.minibatch_size))
 
 
+def finished_summaries(out: Path, model: str) -> dict[Point, list[dict]]:
+    """run_summary of every evaluated grid run of `model`, by point."""
+    found: dict[Point, list[dict]] = {}
+    for point in GRID:
+        for seed in SEEDS:
+            run = run_dir_of(out, point, Job(SETTING, model, seed))
+            if (run / "per_mission.json").exists():
+                found.setdefault(point, []).append(run_summary(run))
+    return found
+
+
+def choice_of(out: Path, model: str) -> Point | None:
+    """The rule's choice for `model`, once every point of its grid has both seeds evaluated; else None."""
+    found = finished_summaries(out, model)
+    complete = len(found) == len(GRID) and all(len(v) == len(SEEDS) for v in found.values())
+    return select(found) if complete else None
+
+
 def report(out: Path, models=MODELS) -> list[str]:
     """The protocol's table, markdown: one row per run that has a log (finished or not), then each model's choice
     by the rule where all its points have finished both seeds."""
@@ -132,7 +201,6 @@ def report(out: Path, models=MODELS) -> list[str]:
              "pi spread | mission TV | max sublayer norm | kl floor | approx_kl | wall h |", "|" + "---|" * 15]
     number = lambda v: "—" if v is None or math.isnan(v) else f"{v:.2g}"
     for model in models:
-        finished: dict[Point, list[dict]] = {}
         for point in GRID:
             for seed in SEEDS:
                 run = run_dir_of(out, point, Job(SETTING, model, seed))
@@ -148,9 +216,35 @@ def report(out: Path, models=MODELS) -> list[str]:
                              "repr_spread", "pi_spread", "mission_tv", "max_sublayer_norm", "kl_floor", "approx_kl")),
                          f"{s['wall_s'] / 3600:.2f}"]
                 lines.append("| " + " | ".join(map(str, cells)) + " |")
-                if evaluated:
-                    finished.setdefault(point, []).append(s)
-        if len(finished) == len(GRID) and all(len(v) == len(SEEDS) for v in finished.values()):
-            chosen = select(finished)
+        chosen = choice_of(out, model)
+        if chosen is not None:
             lines.append(f"| **{model}: chosen** | **{chosen.lr:g}** | **{chosen.minibatch_size}** |" + " |" * 12)
+    return lines + followup_report(out, models)
+
+
+def followup_report(out: Path, models=MODELS) -> list[str]:
+    """The runs at each chosen point: the time limit as a termination against bootstrapped (multitask, the return
+    over the last 20%), and transfer with the critic carried against reset (the mean return over the budget and
+    over its last 20%), per seed; runs not trained yet are left out."""
+    lines = ["", "| model | point | seed | multitask: terminal | bootstrap | transfer, whole budget: carry | reset | "
+             "transfer, last 20%: carry | reset |", "|" + "---|" * 9]
+    for model in models:
+        point = choice_of(out, model)
+        if point is None:
+            continue
+        for seed in FOLLOWUP_SEEDS["cnn-gru" if model == "cnn-gru" else "bert"]:
+            cells = []
+            for directory in (point.name, f"{point.name}_bootstrap"):
+                run = Path(out) / directory / SETTING / model / f"seed{seed}"
+                cells.append(f"{run_summary(run)['last_return']:.3f}" if (run / "per_mission.json").exists() else "—")
+            transfer = {}
+            for directory in (point.name, f"{point.name}_reset"):
+                run = Path(out) / directory / "transfer" / model / f"seed{seed}"
+                rows = log_rows(run) if (run / "per_mission.json").exists() else []
+                returns = [r["return_mean"] for r in rows if not math.isnan(r["return_mean"])]
+                last = returns[-max(1, round(LAST_SHARE * len(returns))):]
+                transfer[directory] = (f"{np.mean(returns):.3f}", f"{np.mean(last):.3f}") if returns else ("—", "—")
+            carry, reset = transfer[point.name], transfer[f"{point.name}_reset"]
+            lines.append(f"| {model} | {point.name} | {seed} | {cells[0]} | {cells[1]} | {carry[0]} | {reset[0]} | "
+                         f"{carry[1]} | {reset[1]} |")
     return lines

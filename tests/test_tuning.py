@@ -54,8 +54,46 @@ def test_the_report_lists_every_run_and_names_the_choice_once_every_point_has_bo
             if point != GRID[-1] or seed == SEEDS[0]:  # the last point has one seed only
                 fake(point, seed, 0.5 + 0.1 * i, collapsed=(i == 2))
     lines = report(tmp_path, ("cnn-gru",))
+    lines = lines[:lines.index("")]  # the grid's table; the runs at the chosen point follow
     assert len(lines) == 2 + 2 * len(GRID) - 1 and not any("chosen" in line for line in lines)
     assert sum("| yes |" in line for line in lines) == 2  # the collapsed point's two seeds
     fake(GRID[-1], SEEDS[1], 0.5 + 0.1 * 3)
-    chosen = report(tmp_path, ("cnn-gru",))[-1]
+    lines = report(tmp_path, ("cnn-gru",))
+    chosen = lines[lines.index("") - 1]
     assert chosen.startswith(f"| **cnn-gru: chosen** | **{GRID[-1].lr:g}** | **{GRID[-1].minibatch_size}** |")
+
+
+def test_at_each_chosen_point_the_time_limit_is_run_both_ways_and_transfer_with_the_critic_carried_and_reset():
+    from lambert_tutorial.tuning import FOLLOWUP_SEEDS, followup_tasks
+
+    point = Point(1e-3, 144)
+    multitask, transfer = followup_tasks({"cnn-gru": point, "lambert": Point(3e-4, 576)})
+    cnn = [t for t in multitask if t.job.model == "cnn-gru"]
+    assert [(t.directory, t.job.seed) for t in cnn] == [
+        ("lr0.001_B144_bootstrap", 100), ("lr0.001_B144_bootstrap", 101), ("lr0.001_B144", 102),
+        ("lr0.001_B144_bootstrap", 102)]  # seeds 100 and 101 of the terminal runs are the grid's own
+    assert all(t.overrides[:2] == point.overrides and t.overrides[2:] == ("ppo.time_limit=bootstrap",)
+               for t in cnn if t.directory.endswith("_bootstrap"))
+    assert {(t.directory, t.job.seed) for t in transfer if t.job.model == "lambert"} == {
+        ("lr0.0003_B576", 100), ("lr0.0003_B576_reset", 100)} and FOLLOWUP_SEEDS["bert"] == (100,)
+    reset = [t for t in transfer if t.directory.endswith("_reset")]
+    assert all(t.job.setting == "transfer" and t.overrides[-1] == "transfer_value_head=reset" for t in reset)
+
+
+def test_a_reset_transfer_finds_the_chosen_points_multitask_runs_through_a_relative_link(tmp_path):
+    from lambert_tutorial.config import preset_config
+    from lambert_tutorial.experiments import transfer_source
+    from lambert_tutorial.runlog import save_checkpoint
+    from lambert_tutorial.tuning import followup_tasks, link_reset_sources
+
+    point = Point(1e-3, 144)
+    _, transfer = followup_tasks({"cnn-gru": point})
+    finished = tmp_path / point.name / "multitask" / "cnn-gru" / "seed100"
+    finished.mkdir(parents=True)
+    save_checkpoint(finished / "checkpoint.pt", {"agent": {}, "complete": True, "step": 1})
+    link_reset_sources(tmp_path, transfer)
+    link_reset_sources(tmp_path, transfer)  # again: already there
+    cfg = preset_config("small", "transfer", "cnn-gru", 100)
+    reset_out = tmp_path / f"{point.name}_reset"
+    assert transfer_source(cfg, reset_out).resolve() == (finished / "checkpoint.pt").resolve()
+    assert not (reset_out / "multitask").resolve().is_relative_to(reset_out)  # a link, not a copy
