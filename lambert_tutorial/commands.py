@@ -68,7 +68,6 @@ def cmd_health(args: argparse.Namespace) -> int:
     print("|---" * (len(HEALTH_COLUMNS) + 2) + "|")
     for run in args.run:
         cfg, agent, tokenizer = load_run(run, device)
-        seed_everything(cfg.seed)
         with torch.no_grad():
             health = health_on_a_rollout(cfg, agent, tokenizer, device)
         cells = [f"{health[k]:.2g}" if k in health else "—" for k in HEALTH_COLUMNS] + ["**yes**" if health["collapsed"] else "no"]

@@ -116,11 +116,14 @@ def evaluate(run: Path, episodes: int, device: str = "auto") -> dict:
 
 def health_on_a_rollout(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, device) -> dict:
     """The training log's health measures (health.py) on one rollout of the run's envs at the evaluation seed, and
-    whether they read as a collapse."""
+    whether they read as a collapse. Its actions are drawn from a fork of torch's RNG seeded apart, so the same
+    model always gives the same figures and the caller's streams are untouched."""
     envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs)
     collector = RolloutCollector(envs, tokenizer, agent, device)
     collector.reset(cfg.seed + EVAL_SEED_OFFSET)
-    rollout, _ = collector.collect(cfg.rollout.n_steps)
+    with torch.random.fork_rng():
+        torch.manual_seed(cfg.seed + EVAL_SEED_OFFSET)
+        rollout, _ = collector.collect(cfg.rollout.n_steps)
     envs.close()
     update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask,
                        torch.Generator().manual_seed(cfg.seed + EVAL_SEED_OFFSET))
