@@ -247,4 +247,4 @@ def followup_report(out: Path, models=MODELS) -> list[str]:
             carry, reset = transfer[point.name], transfer[f"{point.name}_reset"]
             lines.append(f"| {model} | {point.name} | {seed} | {cells[0]} | {cells[1]} | {carry[0]} | {reset[0]} | "
                          f"{carry[1]} | {reset[1]} |")
-    return lines
+    return lines if len(lines) > 3 else []  # no model has a choice yet: no table

@@ -53,8 +53,7 @@ def test_the_report_lists_every_run_and_names_the_choice_once_every_point_has_bo
         for seed in SEEDS:
             if point != GRID[-1] or seed == SEEDS[0]:  # the last point has one seed only
                 fake(point, seed, 0.5 + 0.1 * i, collapsed=(i == 2))
-    lines = report(tmp_path, ("cnn-gru",))
-    lines = lines[:lines.index("")]  # the grid's table; the runs at the chosen point follow
+    lines = report(tmp_path, ("cnn-gru",))  # no choice yet, so no table of the runs at the chosen point
     assert len(lines) == 2 + 2 * len(GRID) - 1 and not any("chosen" in line for line in lines)
     assert sum("| yes |" in line for line in lines) == 2  # the collapsed point's two seeds
     fake(GRID[-1], SEEDS[1], 0.5 + 0.1 * 3)
