@@ -43,6 +43,7 @@ def policy_figure(probs: np.ndarray, values: np.ndarray, step: int, action: int,
     value.set_title(f"V(o) = {values[step]:.3f}", fontsize=9)
     value.set_xlabel("step", fontsize=8)
     value.tick_params(labelsize=7)
+    value.ticklabel_format(axis="y", useOffset=False)  # a near-constant V reads as itself, not as "1e-6 + 0.22"
     return fig
 
 

@@ -429,3 +429,14 @@ def test_attention_figure_rows_are_steps_on_one_scale_layer_and_errors(recording
         attention_figure(recording.frames, recording.cls_rows, recording.words, layer=3)
     with pytest.raises(ValueError, match="steps"):
         attention_figure(recording.frames, recording.cls_rows, recording.words, steps=[5])
+
+
+def test_a_near_constant_value_axis_has_no_offset_label():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    values = 0.219893 + 1e-7 * np.arange(20)  # a collapsed critic: V the same to ~1e-6 (matplotlib: "1e-6+2.1989e-1")
+    fig = policy_figure(np.full((20, 7), 1 / 7), values, 3, 0)
+    FigureCanvasAgg(fig).draw()  # offsets are decided when the ticks are drawn
+    value_axis = fig.axes[1]
+    assert value_axis.yaxis.get_offset_text().get_text() == ""
+    assert all(label.get_text() for label in value_axis.get_yticklabels())
