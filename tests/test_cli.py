@@ -33,11 +33,18 @@ def test_demo_tokenizes_a_real_observation_and_runs_every_agent(capsys):
         assert f"{name}: " in out
 
 
-@pytest.mark.parametrize("command", ["train", "reproduce", "evaluate", "figures", "demo"])
-def test_every_command_has_help(command):
-    result = subprocess.run([sys.executable, "-m", "lambert_tutorial", command, "--help"],
-                            capture_output=True, text=True)
-    assert result.returncode == 0 and "usage: lambert-tutorial" in result.stdout
+def subcommands() -> list[str]:
+    from lambert_tutorial.cli import build_parser
+
+    (choices,) = [a.choices for a in build_parser()._actions if isinstance(a.choices, dict)]
+    return list(choices)
+
+
+@pytest.mark.parametrize("command", subcommands())
+def test_every_command_has_help(command, capsys):  # in this process; the console script's own: the test below
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    assert exit_.value.code == 0 and capsys.readouterr().out.startswith(f"usage: lambert-tutorial {command}")
 
 
 @pytest.mark.parametrize("model", ["lambert", "lambert-noml", "cnn-gru"])
