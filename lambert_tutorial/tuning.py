@@ -160,7 +160,8 @@ def run_summary(run: Path) -> dict:
     rows = log_rows(run)
     tail = rows[-max(1, round(LAST_SHARE * len(rows))):]
     health_rows = [r for r in tail if not math.isnan(r.get("pi_spread", math.nan))]
-    return {"last_return": statistics.fmean(r["return_mean"] for r in tail if not math.isnan(r["return_mean"])),
+    returns = [r["return_mean"] for r in tail if not math.isnan(r["return_mean"])]  # none yet: early in a run
+    return {"last_return": statistics.fmean(returns) if returns else math.nan,
             "collapsed": any(is_collapsed(r) for r in health_rows[-5:]),
             "end": {k: rows[-1].get(k) for k in ("repr_spread", "pi_spread", "value_spread", "mission_tv",
                                                   "max_sublayer_norm", "kl_floor", "approx_kl", "entropy")},
@@ -204,7 +205,7 @@ def report(out: Path, models=MODELS) -> list[str]:
         for point in GRID:
             for seed in SEEDS:
                 run = run_dir_of(out, point, Job(SETTING, model, seed))
-                if not (run / "log.csv").exists():
+                if not (run / "log.csv").exists() or not log_rows(run):  # not started, or no update logged yet
                     continue
                 s = run_summary(run)
                 e = s["end"]

@@ -96,3 +96,26 @@ def test_a_reset_transfer_finds_the_chosen_points_multitask_runs_through_a_relat
     reset_out = tmp_path / f"{point.name}_reset"
     assert transfer_source(cfg, reset_out).resolve() == (finished / "checkpoint.pt").resolve()
     assert not (reset_out / "multitask").resolve().is_relative_to(reset_out)  # a link, not a copy
+
+
+def test_a_run_that_has_not_finished_an_episode_yet_has_no_return_and_still_shows(tmp_path):
+    import csv
+    import math
+
+    from lambert_tutorial.tuning import run_summary
+
+    with open(tmp_path / "log.csv", "w", newline="") as f:
+        csv.writer(f).writerows([["update", "step", "return_mean", "wall_s", "pi_spread", "value_spread"],
+                                 [1, 8064, "", 90.0, 0.1, 0.1]])
+    summary = run_summary(tmp_path)
+    assert math.isnan(summary["last_return"]) and summary["updates"] == 1 and not summary["collapsed"]
+
+
+def test_the_report_leaves_out_a_run_that_has_logged_nothing_yet(tmp_path):
+    from lambert_tutorial.sweep import Job
+    from lambert_tutorial.tuning import SETTING, report, run_dir_of
+
+    run = run_dir_of(tmp_path, GRID[0], Job(SETTING, "lambert", SEEDS[0]))
+    run.mkdir(parents=True)
+    (run / "log.csv").write_text("update,step,return_mean\n")  # the header of a run that just started
+    assert report(tmp_path, ("lambert",)) == report(tmp_path / "nothing", ("lambert",))
