@@ -1,6 +1,6 @@
 """Test-wide settings: a home of the tests' own, quick notebooks, and one thread per process.
 
-Nothing under the user's home is read or written by a test: HOME is a new empty directory for the whole session
+Nothing under the user's home is read or written by a test: HOME is a new empty directory for the whole test run
 (subprocesses and notebook kernels inherit it), and the variables that would point elsewhere (XDG_*, MPLCONFIGDIR,
 JUPYTER_*, IPYTHONDIR) are unset so that matplotlib's, Jupyter's and Ray's files follow it there.
 
