@@ -123,6 +123,9 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
             assert (tmp_path / setting / model / "seed0" / "checkpoint.pt").exists()
     per_mission = json.loads((tmp_path / "multitask" / "cnn-gru" / "seed0" / "per_mission.json").read_text())
     assert per_mission["episodes"] >= 8
+    health = per_mission["health"]  # the training log's health measures, on a rollout of the final model
+    assert {"repr_spread", "pi_spread", "value_spread", "kl_floor", "collapsed"} <= set(health)
+    assert health["collapsed"] is False and "max_sublayer_norm" not in health  # CNN+GRU has no sublayers
     assert set(per_mission["per_phrase"]) <= {"go to the", "get a", "go get a", "fetch a", "go fetch a",
                                               "you must fetch a"}
     assert set(per_mission["per_task"]) == {"Fetch-5x5-N2", "GoToDoor-5x5"}
