@@ -22,13 +22,6 @@ class Variant:
     mask_loss: bool
 
 
-VARIANTS = {
-    "lambert": Variant(masked_inputs=True, mask_loss=True),
-    "lambert-noml": Variant(masked_inputs=True, mask_loss=False),  # same network; only the loss differs
-    "cnn-gru": Variant(masked_inputs=False, mask_loss=False),
-}
-
-
 @dataclass
 class AgentOutput:
     """What every agent returns; the BERT-only fields are None for CNN+GRU or when not requested."""
@@ -143,12 +136,52 @@ class CnnGruAgent(nn.Module):
         return AgentOutput(logits=logits, value=value, features=features)
 
 
+@dataclass(frozen=True)
+class ModelSpec:
+    """One of the paper's comparison models: how it trains, its network, and how the figures show it."""
+
+    variant: Variant
+    network: type[nn.Module]
+    label: str
+    color: str
+
+    @property
+    def has_attention(self) -> bool:
+        """A BERT: it has attention maps to draw, and runs in bf16 autocast on cuda."""
+        return self.network is LambertAgent
+
+
+# The registry: every table of models (CLI choices, sweeps, figures, claims) reads it, in this order.
+MODELS: dict[str, ModelSpec] = {
+    "lambert": ModelSpec(Variant(masked_inputs=True, mask_loss=True), LambertAgent, "lamBERT (prop.)", "tab:red"),
+    # the same network, the same masked inputs in the update; only the loss differs
+    "lambert-noml": ModelSpec(Variant(masked_inputs=True, mask_loss=False), LambertAgent, "lamBERT (w/o ML)",
+                              "tab:blue"),
+    "cnn-gru": ModelSpec(Variant(masked_inputs=False, mask_loss=False), CnnGruAgent, "CNN+GRU", "tab:green"),
+}
+MODEL_NAMES = tuple(MODELS)
+
+
+def spec_of(name: str) -> ModelSpec:
+    """The registry's entry for `name`; ValueError naming the choices."""
+    if name not in MODELS:
+        raise ValueError(f"unknown model {name!r}; choose from {', '.join(MODELS)}")
+    return MODELS[name]
+
+
+def label_of(name: str) -> str:
+    """How the figures and tables name a model (a name outside the registry as it is)."""
+    return MODELS[name].label if name in MODELS else name
+
+
+def color_of(name: str) -> str | None:
+    """A model's colour in every figure (None outside the registry: matplotlib's next colour)."""
+    return MODELS[name].color if name in MODELS else None
+
+
 def make_agent(cfg: ModelConfig, tokenizer: Tokenizer, n_actions: int = N_ACTIONS) -> nn.Module:
     """The agent named by `cfg.name`; lambert and lambert-noml share one network class."""
-    if cfg.name not in VARIANTS:
-        raise ValueError(f"unknown model {cfg.name!r}; choose from {', '.join(VARIANTS)}")
-    agent_cls = CnnGruAgent if cfg.name == "cnn-gru" else LambertAgent
-    return agent_cls(cfg, tokenizer, n_actions)
+    return spec_of(cfg.name).network(cfg, tokenizer, n_actions)
 
 
 def count_parameters(module: nn.Module) -> int:

@@ -49,14 +49,13 @@ class MaskConfig:
 class ModelConfig:
     """Which agent, and the sizes of its parts."""
 
-    name: str = "lambert"  # one of MODELS
+    name: str = "lambert"  # one of agents.MODELS
     bert: BertConfig = field(default_factory=BertConfig)  # lambert and lambert-noml
     cnn_gru: CnnGruConfig = field(default_factory=CnnGruConfig)  # cnn-gru
     heads: HeadsConfig = field(default_factory=HeadsConfig)  # all three: the same actor-critic heads
 
 
 SETTINGS = ("scratch", "multitask", "transfer")
-MODELS = ("lambert", "lambert-noml", "cnn-gru")  # the paper's three comparison models (Fig. 3)
 
 
 @dataclass
@@ -207,7 +206,11 @@ def preset_config(preset: str, setting: str, model: str, seed: int) -> Experimen
 
 
 def _parse_value(text: str, hint, name: str):
-    """A command-line value as the field's type; ValueError naming the field and the value."""
+    """A command-line value as the field's type; ValueError naming the field and the value.
+
+    Ours rather than tyro's or dacite's: `--set section.field=value` rides on the argparse CLI the contract keeps,
+    and a bad name or value is one line naming it (tyro would own the whole command line; dacite reads dicts, not
+    strings)."""
     try:
         if hint is bool:
             if text.lower() not in ("true", "false", "1", "0"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import string
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -152,6 +153,14 @@ def make_env(env_id: str, render_mode: str | None = None, counterfactual: bool =
     # the passive env checker only warns about API misuse, and costs time on every step
     env = ImageAndMission(gym.make(env_id, render_mode=render_mode, disable_env_checker=True))
     return CounterfactualMission(env) if counterfactual else env
+
+
+def env_missions(env_id: str) -> list[str]:
+    """Every mission an environment can give, from its MiniGrid mission space."""
+    env = make_env(env_id)
+    space = env.unwrapped.observation_space["mission"]
+    env.close()
+    return [space.mission_func(*p) for p in itertools.product(*(space.ordered_placeholders or []))]
 
 
 def episode_seed(seed: int, env_index: int, episode: int) -> int:

@@ -1,37 +1,24 @@
-"""Reward per verb phrase of a trained run (paper Fig. 5), written to RUN_DIR/per_mission.json."""
+"""The episode probes: an agent played on fixed scenes under its true and counterfactual missions, the return per
+verb phrase (paper Fig. 5) and per task, the chance level, and the health measures on one rollout."""
 
 from __future__ import annotations
 
 import functools
 import math
 from collections import defaultdict
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from lambert_tutorial.agents import VARIANTS, make_agent
-from lambert_tutorial.config import ExperimentConfig, from_dict
+from lambert_tutorial.agents import MODELS
+from lambert_tutorial.config import ExperimentConfig
 from lambert_tutorial.envs import N_ACTIONS, Episode, EpisodeTracker, make_vector_env, task_name, verb_phrase
-from lambert_tutorial.grounding import color_word_sensitivity
 from lambert_tutorial.health import is_collapsed, ratio_floor, representation_health
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
-from lambert_tutorial.runlog import load_final, read_config, write_json
-from lambert_tutorial.runtime import resolve_device, seed_everything, subnormals_flushed
 from lambert_tutorial.tokenizer import Tokenizer
 
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes are seeded apart from the training ones
-
-
-def load_run(run: Path, device: torch.device) -> tuple[ExperimentConfig, torch.nn.Module, Tokenizer]:
-    """A run's config and its agent with its latest weights (checkpoint.pt, or weights.pt once shipped)."""
-    weights = load_final(run)["agent"]
-    cfg = from_dict(read_config(run))
-    tokenizer = Tokenizer()
-    agent = make_agent(cfg.model, tokenizer).to(device)
-    agent.load_state_dict(weights)
-    return cfg, agent.eval(), tokenizer
 
 
 def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: int, device,
@@ -94,26 +81,6 @@ def summarize(episodes: list[Episode], counterfactual: list[Episode], env_ids: t
     return result
 
 
-def evaluate(run: Path, episodes: int, device: str = "auto") -> dict:
-    """Play `episodes` episodes with the run's final model, and the same scenes under counterfactual missions;
-    write and return per_mission.json's content."""
-    run = Path(run)
-    dev = resolve_device(device)
-    cfg, agent, tokenizer = load_run(run, dev)
-    seed_everything(cfg.seed + EVAL_SEED_OFFSET)
-    with torch.inference_mode(), subnormals_flushed():
-        true = play_episodes(cfg, agent, tokenizer, episodes, dev)
-        false = play_episodes(cfg, agent, tokenizer, episodes, dev, counterfactual=True)
-    result = summarize(true, false, cfg.env_ids)
-    result["color_word"] = color_word_sensitivity(agent, tokenizer, cfg.env_ids)
-    result["health"] = health_on_a_rollout(cfg, agent, tokenizer, dev)
-    result["policy"] = "sampled from pi(.|o), as when acting in training"
-    result["counterfactual"] = ("the same scenes, the mission naming another door or object present in each; "
-                                "the reward still by the true target")
-    write_json(run / "per_mission.json", result)
-    return result
-
-
 def health_on_a_rollout(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, device) -> dict:
     """The training log's health measures (health.py) on one rollout of the run's envs at the evaluation seed, and
     whether they read as a collapse. Its actions are drawn from a fork of torch's RNG seeded apart, so the same
@@ -125,7 +92,7 @@ def health_on_a_rollout(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, devi
         torch.manual_seed(cfg.seed + EVAL_SEED_OFFSET)
         rollout, _ = collector.collect(cfg.rollout.n_steps)
     envs.close()
-    update = PPOUpdate(agent, tokenizer, VARIANTS[cfg.model.name], cfg.ppo, cfg.mask,
+    update = PPOUpdate(agent, tokenizer, MODELS[cfg.model.name].variant, cfg.ppo, cfg.mask,
                        torch.Generator().manual_seed(cfg.seed + EVAL_SEED_OFFSET))
     health = {**representation_health(agent, tokenizer, rollout.input_ids),
               **ratio_floor(agent, tokenizer, update.samples(rollout), cfg.ppo.clip_eps)}

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import atexit
-import csv
 import math
 import os
 import shutil
@@ -12,11 +11,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from lambert_tutorial.config import MODELS, preset_config
+from lambert_tutorial.agents import MODEL_NAMES, MODELS
+from lambert_tutorial.config import preset_config
 from lambert_tutorial.envs import task_name
-from lambert_tutorial.experiments import run_dir, train
-from lambert_tutorial.plots import MODEL_COLORS, MODEL_LABELS
-from lambert_tutorial.runlog import is_finished
+from lambert_tutorial.runs.directory import RunDir
+from lambert_tutorial.runs.train import train
 
 REPO = Path(__file__).resolve().parents[1]  # the repository root of a source checkout
 SHIPPED = REPO / "results" / "small"  # the runs this project trained and ships
@@ -45,7 +44,7 @@ class Parameters:
         """The runs' directory as the README names it: relative to the repository when inside it."""
         return self.runs.relative_to(REPO) if self.runs.is_relative_to(REPO) else self.runs
 
-    def require(self, *settings: str, models=MODELS) -> None:
+    def require(self, *settings: str, models=MODEL_NAMES) -> None:
         """When reading the shipped runs: every run of `settings` must be there and finished, or FileNotFoundError
         says which are missing and what to do (the sweep ships its runs one by one)."""
         if self.trains:
@@ -92,7 +91,7 @@ def always_trains(params: Parameters, preset: str) -> Parameters:
                       runs=_temporary_directory("lambert-live-"))
 
 
-def train_live(params: Parameters, setting: str, models=MODELS, env: str | None = None, steps: int | None = None,
+def train_live(params: Parameters, setting: str, models=MODEL_NAMES, env: str | None = None, steps: int | None = None,
                target: float | None = None):
     """Train (or resume, or skip if finished) each run, redrawing one return curve per run after every update.
 
@@ -113,7 +112,7 @@ def train_live(params: Parameters, setting: str, models=MODELS, env: str | None 
     start = time.perf_counter()
     for model in models:
         for seed in params.seeds:
-            line, = ax.plot([], [], color=MODEL_COLORS[model], label=f"{MODEL_LABELS[model]}, seed {seed}")
+            line, = ax.plot([], [], color=MODELS[model].color, label=f"{MODELS[model].label}, seed {seed}")
             xs, ys = [], []
 
             def redraw(row, line=line, xs=xs, ys=ys):
@@ -137,20 +136,19 @@ def train_live(params: Parameters, setting: str, models=MODELS, env: str | None 
     return fig
 
 
-def runs_are_complete(params: Parameters, setting: str, models=MODELS) -> bool:
+def runs_are_complete(params: Parameters, setting: str, models=MODEL_NAMES) -> bool:
     """Every run is finished, logged each update exactly once, and its returns are MiniGrid rewards."""
     for model in models:
         for seed in params.seeds:
             cfg = preset_config(params.preset, setting, model, seed)
-            with open(run_dir(params.runs, setting, model, seed) / "log.csv", newline="") as f:
-                rows = list(csv.DictReader(f))
+            rows = RunDir.of(params.runs, setting, model, seed).log_rows()
             updates = math.ceil(cfg.total_steps / cfg.steps_per_update)
             assert [int(r["update"]) for r in rows] == list(range(1, updates + 1)), (model, seed)
             assert all(0.0 <= float(r["return_mean"]) <= 1.0 for r in rows if r["return_mean"])
     return True
 
 
-def finished_run(runs: Path, setting: str, model: str, seed: int = 0) -> Path | None:
+def finished_run(runs: Path, setting: str, model: str, seed: int = 0) -> RunDir | None:
     """The run's directory if it has trained to its end (as its checkpoint or shipped weights record), else None."""
-    run = run_dir(runs, setting, model, seed)
-    return run if is_finished(run) else None
+    run = RunDir.of(runs, setting, model, seed)
+    return run if run.is_finished() else None

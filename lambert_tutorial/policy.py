@@ -16,7 +16,7 @@ import torch
 
 from lambert_tutorial.agents import cls_only
 from lambert_tutorial.config import ExperimentConfig
-from lambert_tutorial.evaluate import load_run
+from lambert_tutorial.runs.directory import RunDir
 from lambert_tutorial.runtime import resolve_device
 from lambert_tutorial.tokenizer import TokenBatch, Tokenizer
 
@@ -91,9 +91,10 @@ def load_agent(run: str | Path, device: str = "cpu", seed: int | None = None) ->
 
     `device`: cpu, cuda or auto; `seed`: the RNG of sampled actions (None: torch's global RNG).
     """
-    run = Path(run)
-    if not run.is_dir():
-        raise FileNotFoundError(f"run directory {str(run)!r} does not exist (expected OUT/<setting>/<model>/seed<S>)")
+    run = RunDir(run)
+    if not run.path.is_dir():
+        raise FileNotFoundError(f"run directory {str(run.path)!r} does not exist (expected "
+                                "OUT/<setting>/<model>/seed<S>)")
     dev = resolve_device(device)
-    config, model, tokenizer = load_run(run, dev)
+    config, model, tokenizer = run.load_agent(dev)
     return Policy(model, tokenizer, config, dev, seed)

@@ -53,12 +53,13 @@ def subnormals_flushed():
 PRECISIONS = ("auto", "fp32", "bf16")
 
 
-def resolve_precision(name: str, device: torch.device, model: str) -> str:
-    """'auto' -> bf16 autocast for the BERT models on cuda, else fp32 (on AVX2 CPUs bf16 runs slower: bench (a))."""
+def resolve_precision(name: str, device: torch.device, has_attention: bool) -> str:
+    """'auto' -> bf16 autocast for the BERT models (`has_attention`) on cuda, else fp32 (on AVX2 CPUs bf16 runs
+    slower: bench (a))."""
     if name not in PRECISIONS:
         raise ValueError(f"unknown precision {name!r}; choose {', '.join(PRECISIONS)}")
     if name == "auto":
-        return "bf16" if device.type == "cuda" and model != "cnn-gru" else "fp32"
+        return "bf16" if device.type == "cuda" and has_attention else "fp32"
     return name
 
 

@@ -5,19 +5,14 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from lambert_tutorial.agents import VARIANTS, CnnGruAgent, LambertAgent, count_parameters, make_agent
-from lambert_tutorial.config import MODELS, ModelConfig
-from lambert_tutorial.tokenizer import Tokenizer
+from lambert_tutorial.agents import (MODEL_NAMES, MODELS, CnnGruAgent, LambertAgent, color_of, count_parameters, label_of,
+                                     make_agent)
+from lambert_tutorial.config import ModelConfig
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-@pytest.fixture(scope="module")
-def tokenizer():
-    return Tokenizer()
-
-
-@pytest.mark.parametrize("name", list(VARIANTS))
+@pytest.mark.parametrize("name", list(MODELS))
 def test_output_shapes(name, tokenizer, real_observations):
     images, missions = real_observations
     tokens = tokenizer.encode(images[:5], missions[:5])
@@ -42,8 +37,14 @@ def test_lambert_and_noml_are_the_same_network(tokenizer):
     assert isinstance(make_agent(ModelConfig(name="cnn-gru"), tokenizer), CnnGruAgent)
 
 
-def test_every_model_of_the_config_has_a_variant():
-    assert tuple(VARIANTS) == MODELS
+def test_the_registry_holds_the_papers_three_models_each_with_its_network_variant_label_and_colour():
+    assert MODEL_NAMES == ("lambert", "lambert-noml", "cnn-gru")  # the paper's order (Fig. 3), as every table shows it
+    assert MODELS["lambert"].network is MODELS["lambert-noml"].network is LambertAgent  # one network ...
+    assert MODELS["lambert"].variant.mask_loss and not MODELS["lambert-noml"].variant.mask_loss  # ... two losses
+    assert MODELS["cnn-gru"].network is CnnGruAgent and not MODELS["cnn-gru"].variant.masked_inputs
+    assert [m for m in MODEL_NAMES if MODELS[m].has_attention] == ["lambert", "lambert-noml"]
+    assert len({m.label for m in MODELS.values()}) == len({m.color for m in MODELS.values()}) == 3
+    assert label_of("lambert") == "lamBERT (prop.)" and label_of("other") == "other" and color_of("other") is None
 
 
 def test_unknown_model_is_named(tokenizer):
@@ -77,7 +78,7 @@ def test_policy_depends_on_the_mission(name, tokenizer, real_observations):
 
 def test_readme_states_the_parameter_counts(tokenizer):
     text = README.read_text()
-    for name in VARIANTS:
+    for name in MODELS:
         count = count_parameters(make_agent(ModelConfig(name=name), tokenizer))
         row = re.search(rf"^\| `{re.escape(name)}` \| ([\d,]+) \|", text, re.M)
         assert row, f"README has no parameter row for {name}"

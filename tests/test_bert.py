@@ -4,12 +4,6 @@ import torch.nn.functional as F
 
 from lambert_tutorial.bert import BertEncoder, MLMHead, MultiHeadSelfAttention
 from lambert_tutorial.config import BertConfig
-from lambert_tutorial.tokenizer import Tokenizer
-
-
-@pytest.fixture(scope="module")
-def tokenizer():
-    return Tokenizer()
 
 
 @pytest.fixture(scope="module")

@@ -11,12 +11,14 @@ from pathlib import Path
 
 import pytest
 import torch
+from helpers import TRAIN, files_of, refused
 
-from lambert_tutorial.cli import build_parser, main
+from lambert_tutorial.analysis.curves import load_curves
+from lambert_tutorial.cli.parser import build_parser, main
 from lambert_tutorial.config import quick
-from lambert_tutorial.experiments import train
-from lambert_tutorial.results import figure_context, load_curves
-from lambert_tutorial.runlog import load_checkpoint, save_checkpoint
+from lambert_tutorial.figures.paper import figure_context
+from lambert_tutorial.runs.files import load_checkpoint, save_checkpoint
+from lambert_tutorial.runs.train import train
 
 
 def read_log(run: Path) -> list[dict]:
@@ -34,7 +36,7 @@ def test_demo_tokenizes_a_real_observation_and_runs_every_agent(capsys):
 
 
 def subcommands() -> list[str]:
-    from lambert_tutorial.cli import build_parser
+    from lambert_tutorial.cli.parser import build_parser
 
     (choices,) = [a.choices for a in build_parser()._actions if isinstance(a.choices, dict)]
     return list(choices)
@@ -264,7 +266,7 @@ def test_health_prints_a_row_per_run_with_its_measures_and_collapse_verdict(tmp_
     import torch
 
     from lambert_tutorial.health import HEALTH_COLUMNS
-    from lambert_tutorial.runlog import load_checkpoint, save_checkpoint
+    from lambert_tutorial.runs.files import load_checkpoint, save_checkpoint
 
     for model in ("lambert", "cnn-gru"):
         assert main(["train", "--setting", "scratch", "--model", model, "--preset", "quick", "--out", str(tmp_path)]) == 0
@@ -278,3 +280,57 @@ def test_health_prints_a_row_per_run_with_its_measures_and_collapse_verdict(tmp_
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0] == "| run | " + " | ".join(HEALTH_COLUMNS) + " | collapsed |" and len(lines) == 4
     assert lines[2].startswith(f"| {dead} |") and lines[2].endswith("| **yes** |") and lines[3].endswith("| no |")
+
+
+@pytest.mark.parametrize("bad", ["file", "file/sub"])
+@pytest.mark.parametrize("command", [
+    ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", "{bad}"],
+    ["reproduce", "--preset", "quick", "--seeds", "0", "--out", "{bad}"],
+    ["figures", "--runs", "{tmp}", "--out", "{bad}"],
+])
+def test_an_out_that_cannot_be_written_gives_one_line_and_exit_2_with_nothing_created(bad, command, tmp_path,
+                                                                                      capsys):
+    (tmp_path / "file").write_text("not a directory")
+    with pytest.raises(SystemExit) as exit_info:
+        main([a.replace("{bad}", str(tmp_path / bad)).replace("{tmp}", str(tmp_path)) for a in command])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out" in err and f"{tmp_path / 'file'}' is a file, not a directory" in err, err
+    assert files_of(tmp_path) == {"file": b"not a directory"}
+
+
+
+
+@pytest.mark.parametrize("args, message", [
+    (TRAIN + ["--seed", "abc"], "argument --seed: invalid int value: 'abc'"),
+    (TRAIN + ["--seed", "1.5"], "argument --seed: invalid int value: '1.5'"),
+    (TRAIN + ["--steps", "0"], "argument --steps: must be a positive integer, got 0"),
+    (TRAIN + ["--steps", "many"], "argument --steps: invalid positive_int value: 'many'"),
+    (TRAIN + ["--device", "tpu"], "argument --device: invalid choice: 'tpu'"),
+    (TRAIN + ["--env", "CartPole-v1"], "unknown MiniGrid environment id 'CartPole-v1'"),
+    (TRAIN + ["--bogus", "1"], "unrecognized arguments: --bogus 1"),
+    (["train", "--model", "lambert", "--out", "{out}"], "the following arguments are required: --setting"),
+    (TRAIN[:-2], "the following arguments are required: --out"),
+    (["fly"], "invalid choice: 'fly'"),
+    (["reproduce", "--preset", "huge", "--out", "{out}"], "argument --preset: invalid choice: 'huge'"),
+    (["reproduce", "--seeds", "x", "--out", "{out}"], "argument --seeds: invalid int value: 'x'"),
+    (["reproduce", "--episodes", "0", "--out", "{out}"], "argument --episodes: must be a positive integer, got 0"),
+    (["evaluate", "--run", "{tmp}", "--episodes", "-1"], "argument --episodes: must be a positive integer, got -1"),
+    (["evaluate", "--run", "{tmp}", "--device", "gpu"], "argument --device: invalid choice: 'gpu'"),
+    (["evaluate"], "the following arguments are required: --run"),
+    (["figures", "--runs", "{tmp}"], "the following arguments are required: --out"),
+    (["demo", "--seed", "x"], "argument --seed: invalid int value: 'x'"),
+])
+def test_every_other_bad_cli_value_gives_one_line_and_exit_2_with_nothing_written(args, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_info:
+        main([a.replace("{out}", str(out)).replace("{tmp}", str(tmp_path)) for a in args])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_evaluate_of_a_directory_without_a_checkpoint_names_it(tmp_path, capsys):
+    err = refused(["evaluate", "--run", str(tmp_path)], capsys)
+    assert str(tmp_path) in err and list(tmp_path.iterdir()) == []

@@ -1,9 +1,21 @@
 import numpy as np
 import pytest
+from helpers import SCENE, door_position, stand_facing
 
 from lambert_tutorial.envs import (
-    FETCH, GOTO_DOOR, GOTO_OBJECT, MAX_MISSION_WORDS, MISSION_WORDS, VERB_PHRASES, EpisodeTracker, episode_seed, make_env,
-    make_vector_env, task_name, verb_phrase,
+    FETCH,
+    GOTO_DOOR,
+    GOTO_OBJECT,
+    MAX_MISSION_WORDS,
+    MISSION_WORDS,
+    VERB_PHRASES,
+    EpisodeTracker,
+    episode_seed,
+    make_env,
+    make_vector_env,
+    scene_things,
+    task_name,
+    verb_phrase,
 )
 
 
@@ -176,3 +188,44 @@ def test_a_counterfactual_mission_names_another_thing_of_the_same_scene_and_chan
         obs_t, obs_f = step_t.obs, step_f.obs
     true.close(), false.close()
     assert changed >= 0.85 * 60 * 8  # only scenes whose objects all look like the target keep their mission
+
+
+def test_under_a_typed_door_the_reward_follows_it_in_gotodoor():
+    env = make_env(GOTO_DOOR, counterfactual=True)
+    obs, _ = env.reset(seed=SCENE, options={"mission": "go to the red door"})
+    red = door_position(env, "red")
+    assert obs["mission"] == env.unwrapped.mission == "go to the red door" and env.rewarded
+    assert (env.unwrapped.target_pos, env.unwrapped.target_color) == (red, "red")  # the env's target is the typed door
+    stand_facing(env, red)
+    assert env.step(6)[1] > 0  # "done" beside the red door is paid ...
+    env.reset(seed=SCENE, options={"mission": "go to the red door"})
+    stand_facing(env, door_position(env, "blue"))
+    assert env.step(6)[1] == 0  # ... beside the scene's own target, the blue door, it is not
+    plain = make_env(GOTO_DOOR)
+    plain.reset(seed=SCENE)
+    stand_facing(plain, door_position(plain, "blue"))
+    assert plain.step(6)[1] > 0  # (where the untold env pays)
+
+
+def test_under_a_typed_object_the_reward_follows_it_in_fetch_and_gotoobject():
+    env = make_env(FETCH, counterfactual=True)
+    for seed in range(50):  # a scene with two different objects
+        env.reset(seed=seed)
+        (target, other), own = scene_things(env), env.unwrapped.mission
+        if target[:2] != other[:2]:
+            break
+    if (target[0], target[1]) == tuple(own.split()[-2:]):
+        target, other = other, target  # `target`: the object the scene does not ask for
+    obs, _ = env.reset(seed=seed, options={"mission": f"fetch a {target[0]} {target[1]}"})
+    assert env.rewarded and (env.unwrapped.targetColor, env.unwrapped.targetType) == target[:2]
+    stand_facing(env, target[2])
+    assert env.step(3)[1] > 0  # picking up the typed object is paid
+    env.reset(seed=seed, options={"mission": f"fetch a {target[0]} {target[1]}"})
+    stand_facing(env, other[2])
+    assert env.step(3)[1] == 0
+    goto = make_env(GOTO_OBJECT, counterfactual=True)
+    goto.reset(seed=0)
+    for color, kind, pos in scene_things(goto):
+        goto.reset(seed=0, options={"mission": f"go to the {color} {kind}"})
+        base = goto.unwrapped
+        assert goto.rewarded and (base.target_pos, base.target_color, base.targetType) == (pos, color, kind)

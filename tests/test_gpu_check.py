@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from lambert_tutorial.cli import main
+from lambert_tutorial.cli.parser import main
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "gpu_check.py"
 

@@ -3,13 +3,12 @@
 import pytest
 import torch
 
-from lambert_tutorial.agents import VARIANTS, make_agent
+from lambert_tutorial.agents import MODELS, make_agent
 from lambert_tutorial.config import quick
 from lambert_tutorial.envs import make_vector_env
 from lambert_tutorial.health import HEALTH_COLUMNS, is_collapsed, probe_ids, ratio_floor, representation_health
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
-from lambert_tutorial.tokenizer import Tokenizer
 
 
 def rollout_of(agent, tokenizer, n_envs=8, steps=24):
@@ -19,11 +18,6 @@ def rollout_of(agent, tokenizer, n_envs=8, steps=24):
     rollout, _ = collector.collect(steps)
     envs.close()
     return rollout
-
-
-@pytest.fixture(scope="module")
-def tokenizer():
-    return Tokenizer()
 
 
 def fresh(model, tokenizer):
@@ -69,7 +63,7 @@ def test_the_ratio_floor_comes_from_the_masking_alone(tokenizer, model):
     agent = fresh(model, tokenizer)
     cfg = quick("multitask", model)
     cfg.mask.rate = 0.3  # many corrupted tokens, so that the floor is well above float noise
-    update = PPOUpdate(agent, tokenizer, VARIANTS[model], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    update = PPOUpdate(agent, tokenizer, MODELS[model].variant, cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
     rollout = rollout_of(agent, tokenizer)
     samples = update.samples(rollout)  # D = 1 copy: row i is sample i
     unmasked = dict(samples, input_ids=rollout.input_ids.flatten(0, 1))

@@ -5,7 +5,7 @@ import torch
 import torch.nn.functional as F
 
 from lambert_tutorial.masking import IGNORE_INDEX, candidate_positions, candidate_probs, mask_loss, mask_tokens
-from lambert_tutorial.tokenizer import N_VISION, Tokenizer
+from lambert_tutorial.tokenizer import N_VISION
 
 Z = 4.0  # tolerance in binomial standard deviations: a correct implementation fails ~1 in 16,000 checks
 
@@ -13,11 +13,6 @@ Z = 4.0  # tolerance in binomial standard deviations: a correct implementation f
 def assert_binomial(count: float, mean: float, variance: float, what: str):
     sd = math.sqrt(variance)
     assert abs(count - mean) <= Z * sd, f"{what}: {count} vs expected {mean:.1f} ± {Z}·{sd:.1f}"
-
-
-@pytest.fixture(scope="module")
-def tokenizer():
-    return Tokenizer()
 
 
 @pytest.fixture(scope="module")

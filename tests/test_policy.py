@@ -8,14 +8,15 @@ import pytest
 import torch
 
 from lambert_tutorial import load_agent
-from lambert_tutorial.config import MODELS, quick
+from lambert_tutorial.agents import MODEL_NAMES
+from lambert_tutorial.config import quick
 from lambert_tutorial.envs import GOTO_DOOR
-from lambert_tutorial.experiments import train
-from lambert_tutorial.runlog import keep_final_weights, load_final
+from lambert_tutorial.runs.directory import RunDir
+from lambert_tutorial.runs.train import train
 from lambert_tutorial.tokenizer import Tokenizer
 
 
-@pytest.fixture(scope="module", params=MODELS)
+@pytest.fixture(scope="module", params=MODEL_NAMES)
 def run(request, tmp_path_factory):
     """A quick run (2 updates, seconds) of each model: its checkpoint.pt as training leaves it."""
     return train(quick("scratch", request.param), tmp_path_factory.mktemp(request.param), progress=False)
@@ -39,7 +40,7 @@ def singles(vector_obs) -> list[dict]:
 
 def test_the_three_lines_load_the_run_and_drive_a_gym_env_for_one_episode(run):
     agent = load_agent(run)
-    saved = load_final(run)["agent"]
+    saved = RunDir(run).final_state()["agent"]
     assert all(torch.equal(value, saved[key]) for key, value in agent.model.state_dict().items())
     assert agent.device == torch.device("cpu") and agent.config.model.name == run.parent.name
     env = gym.make(GOTO_DOOR)
@@ -82,7 +83,7 @@ def test_sampled_actions_follow_pi_and_a_seed_repeats_them(run, vector_obs):
 
 def test_a_finished_run_kept_as_weights_only_acts_the_same(run, vector_obs, tmp_path):
     shipped = shutil.copytree(run, tmp_path / "seed0")
-    keep_final_weights(shipped)
+    RunDir(shipped).keep_final_weights()
     assert not (shipped / "checkpoint.pt").exists()
     want = load_agent(run).act(vector_obs, deterministic=True)
     assert load_agent(shipped).act(vector_obs, deterministic=True).tolist() == want.tolist()

@@ -5,7 +5,7 @@ import pytest
 import torch
 from torch import nn
 
-from lambert_tutorial.agents import VARIANTS, AgentOutput, make_agent
+from lambert_tutorial.agents import MODELS, AgentOutput, make_agent
 from lambert_tutorial.config import quick
 from lambert_tutorial.envs import make_vector_env
 from lambert_tutorial.ppo import PPOUpdate, clipped_surrogate, compute_gae
@@ -63,7 +63,7 @@ def one_step_gradients(model: str, rollout):
     tokenizer = Tokenizer()
     cfg = quick("multitask", model)
     agent = make_agent(cfg.model, tokenizer)
-    update = PPOUpdate(agent, tokenizer, VARIANTS[model], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    update = PPOUpdate(agent, tokenizer, MODELS[model].variant, cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
     samples = update.samples(rollout)
     loss, terms = update.minibatch_loss(samples)
     loss.backward()
@@ -98,7 +98,7 @@ def test_d_copies_repeat_every_sample(rollout):
     cfg = quick("multitask", "lambert")
     cfg.mask.copies = 3
     agent = make_agent(cfg.model, tokenizer)
-    update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    update = PPOUpdate(agent, tokenizer, MODELS["lambert"].variant, cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
     samples = update.samples(rollout)
     n = rollout.actions.numel()
     assert samples["input_ids"].shape == (3 * n, tokenizer.seq_len)
@@ -111,7 +111,7 @@ def test_update_runs_k_epochs_and_reports_finite_terms(rollout):
     cfg = quick("multitask", "lambert")
     agent = make_agent(cfg.model, tokenizer)
     before = [p.detach().clone() for p in agent.parameters()]
-    update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    update = PPOUpdate(agent, tokenizer, MODELS["lambert"].variant, cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
     terms = update(rollout, torch.device("cpu"))
     assert set(terms) == {"loss_ppo", "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac", "grad_norm",
                           "kl_floor", "clip_frac_floor"}
@@ -140,7 +140,7 @@ def test_update_on_read_out_rows_equals_the_update_on_every_row(rollout, model):
     cfg = quick("multitask", model)
     agent = make_agent(cfg.model, Tokenizer())
     agent.load_state_dict(fast_agent.state_dict())
-    reference = PPOUpdate(EveryRow(agent), Tokenizer(), VARIANTS[model], cfg.ppo, cfg.mask, torch.Generator())
+    reference = PPOUpdate(EveryRow(agent), Tokenizer(), MODELS[model].variant, cfg.ppo, cfg.mask, torch.Generator())
     loss, terms = reference.minibatch_loss(samples)
     loss.backward()
     torch.testing.assert_close(fast_loss, loss)
@@ -166,7 +166,7 @@ def test_bf16_autocast_gives_fp32_losses_close_to_the_fp32_ones(rollout, model):
     torch.manual_seed(1)
     cfg = quick("multitask", model)
     agent = make_agent(cfg.model, Tokenizer())
-    update = PPOUpdate(agent, Tokenizer(), VARIANTS[model], cfg.ppo, cfg.mask, torch.Generator(), precision="bf16")
+    update = PPOUpdate(agent, Tokenizer(), MODELS[model].variant, cfg.ppo, cfg.mask, torch.Generator(), precision="bf16")
     loss, terms = update.minibatch_loss(samples)
     assert loss.dtype == torch.float32 and all(t.dtype == torch.float32 for t in terms.values())
     torch.testing.assert_close(loss, fp32_loss, atol=0.05, rtol=0.05)  # bf16 keeps ~3 significant digits
@@ -180,7 +180,7 @@ def test_ppo_only_clip_clips_the_ppo_gradient_and_adds_the_mask_gradient_whole(r
     cfg = quick("multitask", "lambert")
     cfg.ppo = replace(cfg.ppo, grad_clip="ppo", max_grad_norm=1e-3)  # tiny: the PPO gradient is surely clipped
     agent = make_agent(cfg.model, tokenizer)
-    update = PPOUpdate(agent, tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    update = PPOUpdate(agent, tokenizer, MODELS["lambert"].variant, cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
     samples = update.samples(rollout)
     params = [p for p in agent.parameters()]
     _, terms = update.minibatch_loss(samples)
@@ -201,7 +201,7 @@ def test_the_logged_grad_norm_is_the_mean_over_steps_of_the_whole_gradient_norm_
     tokenizer = Tokenizer()
     cfg = quick("multitask", "lambert")
     cfg.ppo = replace(cfg.ppo, max_grad_norm=1e-3)  # joint clipping, and surely clipped
-    update = PPOUpdate(make_agent(cfg.model, tokenizer), tokenizer, VARIANTS["lambert"], cfg.ppo, cfg.mask,
+    update = PPOUpdate(make_agent(cfg.model, tokenizer), tokenizer, MODELS["lambert"].variant, cfg.ppo, cfg.mask,
                        torch.Generator().manual_seed(0))
     norms, step = [], update.step
 
@@ -221,7 +221,7 @@ def test_warmup_raises_the_learning_rate_linearly_then_holds_it(rollout):
     tokenizer = Tokenizer()
     cfg = quick("multitask", "cnn-gru")
     cfg.ppo = replace(cfg.ppo, warmup_steps=4)
-    update = PPOUpdate(make_agent(cfg.model, tokenizer), tokenizer, VARIANTS["cnn-gru"], cfg.ppo, cfg.mask,
+    update = PPOUpdate(make_agent(cfg.model, tokenizer), tokenizer, MODELS["cnn-gru"].variant, cfg.ppo, cfg.mask,
                        torch.Generator().manual_seed(0))
     samples = update.samples(rollout)
     rates = []
@@ -244,7 +244,7 @@ def test_the_time_limit_by_hand_as_a_termination_or_bootstrapped(time_limit):
                  terminated=torch.zeros_like(truncated), truncated=truncated)
     cfg = quick("scratch", "cnn-gru")
     cfg.ppo = replace(cfg.ppo, gamma=0.5, gae_lambda=0.5, time_limit=time_limit)
-    update = PPOUpdate(make_agent(cfg.model, Tokenizer()), Tokenizer(), VARIANTS["cnn-gru"], cfg.ppo, cfg.mask,
+    update = PPOUpdate(make_agent(cfg.model, Tokenizer()), Tokenizer(), MODELS["cnn-gru"].variant, cfg.ppo, cfg.mask,
                        torch.Generator())
     advantages = update.samples(Rollout(**steps))["advantages"]
     # deltas: t=0: .5*2 - 1 = 0;  t=2: .5*4 - 3 = -1;  t=3: 1 + .5*6 - 4 = 0
@@ -256,7 +256,7 @@ def test_the_time_limit_by_hand_as_a_termination_or_bootstrapped(time_limit):
 
 def test_the_presets_treat_the_time_limit_as_the_task_does_and_a_bad_value_is_refused(tmp_path):
     from lambert_tutorial.config import PRESETS
-    from lambert_tutorial.experiments import train
+    from lambert_tutorial.runs.train import train
 
     assert all(PRESETS[p]("multitask", "lambert", 0).ppo.time_limit == "terminal" for p in PRESETS)
     cfg = quick()

@@ -5,7 +5,7 @@ import torch
 
 from lambert_tutorial import runtime
 from lambert_tutorial.config import preset_config
-from lambert_tutorial.experiments import train
+from lambert_tutorial.runs.train import train
 from lambert_tutorial.runtime import resolve_device, resolve_precision, use_env_processes
 
 
@@ -29,12 +29,12 @@ def test_bad_env_processes_and_device_are_named():
 
 def test_precision_auto_is_bf16_only_for_bert_on_cuda():
     cuda, cpu = torch.device("cuda"), torch.device("cpu")
-    assert resolve_precision("auto", cuda, "lambert") == "bf16"
-    assert resolve_precision("auto", cuda, "cnn-gru") == "fp32"
-    assert resolve_precision("auto", cpu, "lambert") == "fp32"
-    assert resolve_precision("bf16", cpu, "cnn-gru") == "bf16"
+    assert resolve_precision("auto", cuda, has_attention=True) == "bf16"
+    assert resolve_precision("auto", cuda, has_attention=False) == "fp32"
+    assert resolve_precision("auto", cpu, has_attention=True) == "fp32"
+    assert resolve_precision("bf16", cpu, has_attention=False) == "bf16"
     with pytest.raises(ValueError, match="unknown precision 'fp16'; choose auto, fp32, bf16"):
-        resolve_precision("fp16", cpu, "lambert")
+        resolve_precision("fp16", cpu, has_attention=True)
 
 
 def test_training_flushes_subnormals_while_it_runs_and_says_so_in_its_history(tmp_path):

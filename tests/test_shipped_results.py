@@ -1,19 +1,22 @@
 """The runs this project ships in results/small: every run of the small sweep, finished, in the layout readers use."""
+
 import json
+import shutil
 from pathlib import Path
 
 import pytest
 import torch
 
-from lambert_tutorial.config import MODELS, from_dict, preset_config
-from lambert_tutorial.experiments import run_dir
-from lambert_tutorial.results import read_curve
-from lambert_tutorial.runlog import read_config
-from lambert_tutorial.sweep import SEEDS, SWEEP_ORDER
+from lambert_tutorial.agents import MODEL_NAMES
+from lambert_tutorial.cli.commands import EVAL_EPISODES
+from lambert_tutorial.config import preset_config
+from lambert_tutorial.runs.directory import RunDir
+from lambert_tutorial.runs.evaluation import evaluate
+from lambert_tutorial.runs.sweep import SEEDS, SWEEP_ORDER
 
 SHIPPED = Path(__file__).resolve().parents[1] / "results" / "small"
-JOBS = [(setting, model, seed) for setting in SWEEP_ORDER for model in MODELS for seed in SEEDS]
-RUNS = [str(run_dir(SHIPPED, *job).relative_to(SHIPPED)) for job in JOBS]
+JOBS = [(setting, model, seed) for setting in SWEEP_ORDER for model in MODEL_NAMES for seed in SEEDS]
+RUNS = [str(RunDir.of(SHIPPED, *job).path.relative_to(SHIPPED)) for job in JOBS]
 
 
 def test_the_sweep_ships_all_27_runs_and_indexes_each_with_its_machine_torch_device_time_and_command():
@@ -28,16 +31,16 @@ def test_the_sweep_ships_all_27_runs_and_indexes_each_with_its_machine_torch_dev
 
 @pytest.mark.parametrize("setting, model, seed", JOBS, ids=RUNS)
 def test_each_shipped_run_is_finished_evaluated_and_keeps_only_its_final_weights(setting, model, seed):
-    run = run_dir(SHIPPED, setting, model, seed)
-    cfg = from_dict(read_config(run))
+    run = RunDir.of(SHIPPED, setting, model, seed)
+    cfg = run.config()
     planned = preset_config("small", setting, model, seed)
     assert (cfg.setting, cfg.model.name, cfg.seed, cfg.total_steps) == (setting, model, seed, planned.total_steps)
-    assert read_curve(run)[0][-1] == planned.total_steps  # log.csv: trained to the end of its budget
-    evaluation = json.loads((run / "per_mission.json").read_text())
+    assert run.curve()[0][-1] == planned.total_steps  # log.csv: trained to the end of its budget
+    evaluation = run.per_mission()
     assert evaluation["episodes"] >= 1000 and "counterfactual_mean" in evaluation
     assert all("counterfactual" in task and "gap" in task for task in evaluation["per_task"].values())
-    assert not (run / "checkpoint.pt").exists()  # optimizer, RNG and env state removed once finished
-    weights = torch.load(run / "weights.pt", weights_only=True)  # the agent's state dict and where it stopped
+    assert not run.checkpoint.exists()  # optimizer, RNG and env state removed once finished
+    weights = torch.load(run.weights, weights_only=True)  # the agent's state dict and where it stopped
     assert set(weights) == {"agent", "update", "step", "complete", "wall_s"}
     assert weights["complete"] and weights["step"] == planned.total_steps
     assert weights["agent"] and all(isinstance(v, torch.Tensor) for v in weights["agent"].values())
@@ -49,8 +52,19 @@ def test_the_shipped_results_stay_under_40_mb():
 
 
 def test_the_readmes_claims_table_is_what_claims_prints_for_the_shipped_runs():
-    from lambert_tutorial.claims import claims_table
+    from lambert_tutorial.analysis.claims import claims_table
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     shown = readme.split("<!-- claims table -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
     assert shown == claims_table(Path(__file__).resolve().parents[1] / "results" / "small")
+
+
+def test_a_shipped_run_evaluated_again_gives_back_its_per_mission_figures(tmp_path):
+    """The code that reads and plays runs gives the shipped numbers back: the CNN+GRU scratch run of seed 0 (the
+    fastest to play), evaluated anew on a copy at the sweep's episode count and the same seed."""
+    shipped = RunDir.of(SHIPPED, "scratch", "cnn-gru", 0)
+    copy = RunDir(shutil.copytree(shipped.path, tmp_path / "seed0", ignore=shutil.ignore_patterns(RunDir.PER_MISSION)))
+    again, before = evaluate(copy.path, EVAL_EPISODES, "cpu"), shipped.per_mission()
+    for key in ("episodes", "return_mean", "counterfactual_mean", "per_task", "per_phrase"):
+        assert again[key] == pytest.approx(before[key], abs=1e-9), key  # the same episodes, action for action
+    assert again["color_word"] == pytest.approx(before["color_word"], rel=1e-4)  # floats of another CPU may round apart

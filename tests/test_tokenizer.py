@@ -6,11 +6,6 @@ from lambert_tutorial.envs import MISSION_WORDS
 from lambert_tutorial.tokenizer import N_VISION, Tokenizer
 
 
-@pytest.fixture(scope="module")
-def tokenizer():
-    return Tokenizer()
-
-
 def test_decoding_vision_tokens_gives_back_type_and_color_channels(tokenizer, real_observations):
     images, missions = real_observations
     tokens = tokenizer.encode(images, missions)
@@ -88,3 +83,36 @@ def test_index_out_of_range_and_count_mismatch(tokenizer):
         tokenizer.encode(image, ["get a red key"])
     with pytest.raises(ValueError, match="got 1 images but 2 missions"):
         tokenizer.encode(np.ones((1, 7, 7, 3), np.uint8), ["get a red key"] * 2)
+
+
+def blank(batch: int = 1) -> np.ndarray:
+    image = np.zeros((batch, 7, 7, 3), np.uint8)
+    image[..., 0] = 1  # empty cells
+    return image
+
+
+def with_value(channel: int, value: int) -> np.ndarray:
+    image = blank()
+    image[0, 2, 3, channel] = value
+    return image
+
+
+@pytest.mark.parametrize("images, missions, error, message", [
+    (blank(), ["go to the golden ball"], ValueError, "unknown word 'golden' in mission 'go to the golden ball'"),
+    (blank(), ["[SEP]"], ValueError, "unknown word '[SEP]'"),  # token names are not words
+    (blank(), [""], ValueError, "mission is empty"),
+    (blank(), ["  "], ValueError, "mission is empty"),
+    (blank(), ["go fetch a red ball ball ball"], ValueError, "has 7 words, more than max_words=6"),
+    (blank(), [None], TypeError, "missions must be strings, got NoneType None"),
+    (blank(), "get a red key", TypeError, "a list of B strings, got the single string 'get a red key'"),
+    (blank(2), ["get a red key"], ValueError, "got 2 images but 1 missions"),
+    (blank()[:, :6], ["get a red key"], ValueError, "shape (B, 7, 7, 3) and dtype uint8, got shape (1, 6, 7, 3)"),
+    (blank()[0], ["get a red key"], ValueError, "got shape (7, 7, 3)"),
+    (blank().astype(np.float32), ["get a red key"], ValueError, "got shape (1, 7, 7, 3) and dtype float32"),
+    (with_value(0, 11), ["get a red key"], ValueError, "object index 11 out of range 0..10 (in images[..., 0])"),
+    (with_value(1, 6), ["get a red key"], ValueError, "color index 6 out of range 0..5 (in images[..., 1])"),
+])
+def test_a_bad_observation_is_refused_naming_the_bad_value(images, missions, error, message):
+    with pytest.raises(error) as info:
+        Tokenizer().encode(images, missions)
+    assert message in str(info.value)

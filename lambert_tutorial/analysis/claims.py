@@ -1,0 +1,255 @@
+"""The paper's claims against our runs: one row per claim, our numbers, and a verdict computed from them.
+
+Every number is a mean over the seeds found with its 95% bootstrap interval over seeds (scipy.stats.bootstrap,
+percentile method), of the return averaged over a window of the budget unless the row says otherwise. Each
+comparison a claim makes is a difference between two models (or a model and a threshold) whose interval either
+lies on the claimed side of 0 ("yes"), on the other side ("no"), or straddles it ("level"). A claim holds when
+every comparison says yes, does not hold when one says no, and is "level" otherwise: a difference inside the noise
+of the seeds is no verdict. With a single seed there is no interval, and the means decide. Attention peak rates
+get binomial (Clopper-Pearson) intervals over observations instead. "not tested at this budget" where the runs a
+claim needs are missing.
+
+With three seeds a bootstrap interval is crude (a resample has 10 distinct means) and narrower than the true
+uncertainty; it is still the honest minimum: a difference it does not separate from 0 is not a finding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy import stats
+
+from lambert_tutorial.agents import MODEL_NAMES, MODELS, make_agent
+from lambert_tutorial.analysis.curves import load_per_mission, seed_dirs, smoothed_curve
+from lambert_tutorial.grounding import attention_peaks
+from lambert_tutorial.runs.directory import RunDir
+
+HOLDS, FAILS, LEVEL, UNTESTED = "holds", "does not hold", "level", "not tested at this budget"
+CONFIDENCE = 0.95
+RESAMPLES = 9999
+WINDOW = 0.2  # the share of the budget a windowed comparison averages over (its first or last 20%)
+LAMBERTS = tuple(m for m in MODEL_NAMES if MODELS[m].has_attention)  # the two BERT networks
+
+
+@dataclass
+class Claim:
+    claim: str  # the paper's claim, in short
+    ours: str  # our numbers
+    rule: str  # how the verdict follows from them
+    verdict: str
+
+
+def interval(*samples, statistic=None) -> tuple[float, float]:
+    """The 95% percentile-bootstrap interval of `statistic` (default: the mean of one sample; the difference of
+    means of two independent samples); the statistic itself, twice, where a sample has fewer than 2 values or no
+    spread (a resample could not differ)."""
+    samples = [np.asarray(x, dtype=float) for x in samples]
+    if statistic is None:
+        statistic = (lambda x, axis=-1: x.mean(axis)) if len(samples) == 1 else \
+            (lambda x, y, axis=-1: x.mean(axis) - y.mean(axis))
+    point = float(statistic(*samples))
+    if any(len(x) < 2 for x in samples) or all(np.ptp(x) == 0 for x in samples):
+        return point, point
+    result = stats.bootstrap(samples, statistic, confidence_level=CONFIDENCE, n_resamples=RESAMPLES,
+                             method="percentile", paired=False, vectorized=True, rng=0)
+    return float(result.confidence_interval.low), float(result.confidence_interval.high)
+
+
+def show(values) -> str:
+    values = np.asarray(values, dtype=float)
+    low, high = interval(values)
+    return f"{values.mean():.2f} [{low:.2f}, {high:.2f}]" if len(values) > 1 else f"{values.mean():.2f}"
+
+
+def direction(above, below=None, threshold: float = 0.0) -> str:
+    """Is mean(above) - mean(below) (or mean(above) - threshold) > 0 beyond the noise: yes, no or level."""
+    low, high = interval(above) if below is None else interval(above, below)
+    if below is None:
+        low, high = low - threshold, high - threshold
+    if low == high:  # no interval: the means decide
+        return "yes" if low > 0 else "no" if low < 0 else "level"
+    return "yes" if low > 0 else "no" if high < 0 else "level"
+
+
+def verdict(directions) -> str:
+    directions = list(directions)
+    return FAILS if "no" in directions else HOLDS if all(d == "yes" for d in directions) else LEVEL
+
+
+def mean(values) -> float:
+    return float(np.mean(values))
+
+
+def smoothed_at(run: Path, step: float) -> float:
+    """The return smoothed over the last 5 updates, at the last logged step <= `step`."""
+    steps, smooth = smoothed_curve(run)
+    before = np.flatnonzero(steps <= step)
+    return float(smooth[before[-1]]) if len(before) else float("nan")
+
+
+def mean_between(run: Path, low: float, high: float) -> float:
+    """Mean logged return over the updates with `low` <= step <= `high`."""
+    steps, smooth = smoothed_curve(run, window=1)
+    inside = (steps >= low) & (steps <= high)
+    return float(smooth[inside].mean()) if inside.any() else float("nan")
+
+
+def budget(runs: dict[str, list[Path]]) -> int:
+    """The planned total steps of a setting's runs (their config)."""
+    first = next(d for dirs in runs.values() for d in dirs)
+    return int(RunDir(first).config().total_steps)
+
+
+def reached(runs: dict[str, list[Path]], models, step: float) -> bool:
+    """Every model has runs, and each of them logged up to `step`."""
+    return all(runs.get(m) and all(smoothed_curve(d)[0][-1] >= step for d in runs[m]) for m in models)
+
+
+def seeds_note(runs: dict[str, list[Path]], models) -> str:
+    counts = {len(runs.get(m, [])) for m in models}
+    return f" ({'/'.join(map(str, sorted(counts)))} seeds)" if counts != {3} else ""
+
+
+def missing(claim: str, rule: str, what: str) -> Claim:
+    return Claim(claim, f"runs missing: {what}", rule, UNTESTED)
+
+
+def scratch_claim(root: Path) -> Claim:
+    claim = "From scratch (GoToObject): the lamBERT models start below CNN+GRU and end above it"
+    rule = ("holds if both lamBERT models' mean returns are below CNN+GRU's over the first 20% of the budget and "
+            "above it over the last 20%, each difference beyond its 95% interval over seeds; level if one is inside")
+    runs = seed_dirs(root, "scratch")
+    if not runs or not reached(runs, MODEL_NAMES, budget(runs)):
+        return missing(claim, rule, "scratch runs of every model, to the end of their budget")
+    end = budget(runs)
+    windows = {"first": (0, WINDOW * end), "last": ((1 - WINDOW) * end, end)}
+    at = {m: {w: [mean_between(d, *span) for d in runs[m]] for w, span in windows.items()} for m in MODEL_NAMES}
+    ours = "; ".join(f"{MODELS[m].label} {show(at[m]['first'])} → {show(at[m]['last'])}" for m in MODEL_NAMES)
+    ours = f"mean over the first → last 20% of {end:,.0f} steps: {ours}{seeds_note(runs, MODEL_NAMES)}"
+    return Claim(claim, ours, rule, verdict(
+        [direction(at["cnn-gru"]["first"], at[m]["first"]) for m in LAMBERTS] +
+        [direction(at[m]["last"], at["cnn-gru"]["last"]) for m in LAMBERTS]))
+
+
+def multitask_claim(root: Path, low: float = 600_000, high: float = 800_000) -> Claim:
+    claim = "Multitask (Fetch + GoToDoor): lamBERT highest at 600–800k steps"
+    rule = "holds if lamBERT's mean return over 600–800k steps is above both others', beyond the 95% intervals"
+    runs = seed_dirs(root, "multitask")
+    if not runs or not reached(runs, MODEL_NAMES, high):
+        return missing(claim, rule, f"multitask runs of every model, to {high:,.0f} steps")
+    means = {m: [mean_between(d, low, high) for d in runs[m]] for m in MODEL_NAMES}
+    ours = "; ".join(f"{MODELS[m].label} {show(means[m])}" for m in MODEL_NAMES) + seeds_note(runs, MODEL_NAMES)
+    return Claim(claim, f"mean over 600–800k: {ours}", rule,
+                 verdict(direction(means["lambert"], means[m]) for m in MODEL_NAMES if m != "lambert"))
+
+
+def per_instruction_claim(root: Path) -> Claim:
+    claim = "Per instruction (Fig. 5): lamBERT high on every verb phrase, the others weak on some"
+    rule = ("does not hold if another model is above lamBERT on some verb phrase beyond the 95% interval over "
+            "seeds; holds if not, and each other model is below lamBERT on some phrase beyond it; level otherwise")
+    per_mission = load_per_mission(root)
+    if any(m not in per_mission for m in MODEL_NAMES):
+        return missing(claim, rule, "per_mission.json of every multitask model")
+    values = {m: {p: [s[p] for s in seeds] for p in seeds[0]} for m, seeds in per_mission.items()}
+    means = {m: {p: mean(v) for p, v in phrases.items()} for m, phrases in values.items()}
+    worst = {m: min(means[m], key=means[m].get) for m in MODEL_NAMES}
+    ours = "; ".join(f"{MODELS[m].label} lowest on \"{worst[m]}\" {show(values[m][worst[m]])}" for m in MODEL_NAMES)
+    others = [m for m in MODEL_NAMES if m != "lambert"]
+    against = {m: {p: direction(values["lambert"][p], values[m][p]) for p in values["lambert"]} for m in others}
+    if any(d == "no" for m in others for d in against[m].values()):
+        return Claim(claim, ours, rule, FAILS)
+    return Claim(claim, ours, rule, HOLDS if all("yes" in against[m].values() for m in others) else LEVEL)
+
+
+def transfer_claim(root: Path) -> Claim:
+    claim = "Transfer (GoToObject from the multitask model): every model above its scratch curve, lamBERT fastest " \
+            "and highest"
+    rule = ("holds if each model's mean return over the transfer budget is above its scratch runs' over the same "
+            "steps, and lamBERT's is the highest, over the budget and over its last 20%, each difference beyond its "
+            "95% interval over seeds; level if one is inside")
+    transfer, scratch = seed_dirs(root, "transfer"), seed_dirs(root, "scratch")
+    if not transfer or not reached(transfer, MODEL_NAMES, budget(transfer)):
+        return missing(claim, rule, "transfer runs of every model, to the end of their budget")
+    end = budget(transfer)
+    if not reached(scratch, MODEL_NAMES, end):
+        return missing(claim, rule, f"scratch runs of every model, to the transfer budget of {end:,} steps")
+    area = {m: [mean_between(d, 0, end) for d in transfer[m]] for m in MODEL_NAMES}
+    base = {m: [mean_between(d, 0, end) for d in scratch[m]] for m in MODEL_NAMES}
+    final = {m: [mean_between(d, (1 - WINDOW) * end, end) for d in transfer[m]] for m in MODEL_NAMES}
+    ours = "; ".join(f"{MODELS[m].label} {show(area[m])} (scratch {show(base[m])}), last 20% {show(final[m])}"
+                     for m in MODEL_NAMES)
+    others = [m for m in MODEL_NAMES if m != "lambert"]
+    directions = ([direction(area[m], base[m]) for m in MODEL_NAMES] + [direction(area["lambert"], area[m]) for m in others]
+                  + [direction(final["lambert"], final[m]) for m in others])
+    return Claim(claim, f"mean over 0–{end:,.0f} steps: {ours}{seeds_note(transfer, MODEL_NAMES)}", rule,
+                 verdict(directions))
+
+
+def reading_claim(root: Path) -> Claim:
+    claim = "(Ours, not the paper's) each model reads its instruction: counterfactual gap on both multitask tasks"
+    rule = ("holds if every model's gap (return under the true mission minus under another of the scene) is above "
+            "0.2 on each task beyond the 95% interval over seeds; does not hold if one is below it beyond it")
+    gaps: dict[str, dict[str, list[float]]] = {}
+    for model, dirs in seed_dirs(root, "multitask").items():
+        for d in dirs:
+            for task, v in (d.per_mission() or {"per_task": {}})["per_task"].items():
+                gaps.setdefault(model, {}).setdefault(task, []).append(v["gap"])
+    if any(m not in gaps for m in MODEL_NAMES):
+        return missing(claim, rule, "per_mission.json of every multitask model")
+    ours = "; ".join(f"{MODELS[m].label} " + ", ".join(f"{t.split('-')[0]} {show(g)}" for t, g in gaps[m].items())
+                     for m in MODEL_NAMES)
+    return Claim(claim, ours, rule, verdict(direction(g, threshold=0.2) for m in MODEL_NAMES for g in gaps[m].values()))
+
+
+ATTENTION_KINDS = {"type_on_object_or_door": "a type head peaks on objects and doors",
+                   "color_on_named_object": "a color head peaks on the named object's color",
+                   "word_on_color_word": "a word head peaks on the color word"}
+
+
+def rate_interval(rate: float, n: int) -> tuple[float, float]:
+    """The 95% Clopper-Pearson interval of a rate measured on `n` observations."""
+    ci = stats.binomtest(round(rate * n), n).proportion_ci(confidence_level=CONFIDENCE)
+    return float(ci.low), float(ci.high)
+
+
+def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
+    """Three rows, one per kind of head of Fig. 6."""
+    claims = [f"Attention (Fig. 6, layer {layer + 1}): {text}" for text in ATTENTION_KINDS.values()]
+    rule = ("holds if the best head of the finished multitask lamBERT (seed 0) peaks there more often than the best "
+            "head of the same network untrained and than chance, its 95% Clopper-Pearson interval over the "
+            "observations of a random walk above both; does not hold if below the untrained one's; level otherwise")
+    runs = seed_dirs(root, "multitask").get("lambert")
+    if not runs or not runs[0].is_finished():
+        return [missing(c, rule, "the finished multitask lamBERT") for c in claims]
+    cfg, agent, tokenizer = runs[0].load_agent()
+    torch.manual_seed(cfg.seed)
+    untrained = make_agent(cfg.model, tokenizer).eval()
+    trained, before = (attention_peaks(a, tokenizer, cfg.env_ids, layer=layer) for a in (agent, untrained))
+    rows = []
+    for claim, kind in zip(claims, ATTENTION_KINDS):
+        heads, n, chance = trained[kind]["per_head"], trained[kind]["observations"], trained[kind]["chance"]
+        best, ref = max(heads), max(before[kind]["per_head"])
+        (low, high), (ref_low, ref_high) = rate_interval(best, n), rate_interval(ref, before[kind]["observations"])
+        ours = (f"best head {heads.index(best) + 1}: {best:.2f} [{low:.2f}, {high:.2f}] of {n} observations "
+                f"(untrained best {ref:.2f} [{ref_low:.2f}, {ref_high:.2f}], chance {chance:.2f})")
+        above = low > max(ref_high, chance)
+        rows.append(Claim(claim, ours, rule, HOLDS if above else FAILS if high < ref_low else LEVEL))
+    return rows
+
+
+CLAIMS = (scratch_claim, multitask_claim, per_instruction_claim, transfer_claim, attention_claims, reading_claim)
+
+
+def claims_table(root: Path) -> list[str]:
+    """The markdown table of every claim against the runs under `root`."""
+    if not Path(root).is_dir():
+        raise FileNotFoundError(f"runs directory {root} does not exist")
+    lines = ["| claim (paper) | ours | verdict | rule |", "|---|---|---|---|"]
+    for make in CLAIMS:
+        made = make(Path(root))
+        for c in made if isinstance(made, list) else [made]:
+            lines.append(f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.rule} |")
+    return lines

@@ -1,0 +1,196 @@
+"""What each `lambert-tutorial` subcommand does, given its parsed arguments; the parser is in parser.py."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+
+from lambert_tutorial.agents import MODELS, count_parameters, make_agent
+from lambert_tutorial.config import ModelConfig, apply_override, preset_config
+from lambert_tutorial.envs import make_vector_env
+from lambert_tutorial.runs.tensorboard_log import require_tensorboard
+from lambert_tutorial.runtime import resolve_device, seed_everything
+from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
+
+EVAL_EPISODES = 1000  # per run and mission kind: the standard error of a mean return is then about 0.015
+QUICK_EVAL_EPISODES = 16  # the quick preset shows the pipeline, not numbers
+
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from lambert_tutorial.runs.train import train
+
+    cfg = preset_config(args.preset, args.setting, args.model, args.seed)
+    if args.steps is not None:
+        cfg.total_steps = args.steps
+    if args.env is not None:
+        setattr(cfg.envs, args.setting, (args.env,))
+    cfg.device = args.device
+    cfg.rollout.env_processes, cfg.precision = args.env_processes, args.precision
+    for assignment in args.set:
+        apply_override(cfg, assignment)
+    run = train(cfg, args.out, command=args.command_line, tensorboard=args.tensorboard)
+    print(f"run directory: {run}\nnext: lambert-tutorial evaluate --run {run} --episodes {EVAL_EPISODES}\n"
+          f"      lambert-tutorial figures --runs {args.out} --out {Path(args.out) / 'figures'}")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from lambert_tutorial.figures.paper import make_figures
+    from lambert_tutorial.runs.sweep import JobOptions, default_jobs, sweep
+
+    episodes = args.episodes or (QUICK_EVAL_EPISODES if args.preset == "quick" else EVAL_EPISODES)
+    options = JobOptions(episodes=episodes, device=args.device, overrides=tuple(args.set), command=args.command_line,
+                         weights_only=args.final_weights_only, tensorboard=args.tensorboard)
+    if args.tensorboard:  # before any run starts
+        require_tensorboard()
+    if args.ray is not None:
+        from lambert_tutorial.runs.ray_sweep import ray_sweep
+
+        if args.jobs is not None:
+            raise ValueError("--jobs is for the sweep on this machine; on Ray, --ray-cpus sets each run's share")
+        ray_sweep(args.preset, args.out, address=args.ray, seeds=args.seeds, cpus=args.ray_cpus, gpus=args.ray_gpus,
+                  options=options)
+    else:
+        sweep(args.preset, args.out, seeds=args.seeds, jobs=args.jobs or default_jobs(), options=options)
+    for path in make_figures(args.out, args.out / "figures"):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_health(args: argparse.Namespace) -> int:
+    from lambert_tutorial.evaluate import health_on_a_rollout
+    from lambert_tutorial.health import HEALTH_COLUMNS
+    from lambert_tutorial.runs.directory import RunDir
+
+    device = resolve_device(args.device)
+    print("| run | " + " | ".join(HEALTH_COLUMNS) + " | collapsed |")
+    print("|---" * (len(HEALTH_COLUMNS) + 2) + "|")
+    for run in args.run:
+        cfg, agent, tokenizer = RunDir(run).load_agent(device)
+        with torch.no_grad():
+            health = health_on_a_rollout(cfg, agent, tokenizer, device)
+        cells = [f"{health[k]:.2g}" if k in health else "—" for k in HEALTH_COLUMNS] + ["**yes**" if health["collapsed"] else "no"]
+        print(f"| {run} | " + " | ".join(cells) + " |")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from lambert_tutorial.runs.directory import RunDir
+    from lambert_tutorial.runs.evaluation import evaluate
+
+    result = evaluate(args.run, args.episodes, args.device)
+    print(f"{'':>20}  return  counterfactual  gap (the reading)")
+    for level in ("per_phrase", "per_task"):
+        for name, stats in result[level].items():
+            print(f"{name!r:>20}: {stats['mean']:6.3f}  {stats['counterfactual']:14.3f}  {stats['gap']:+.3f}"
+                  f"   over {stats['episodes']} episodes")
+    word = result["color_word"]
+    layers = ", ".join(f"{w:.2f}" for w in word["cls_attention_by_layer"]) or "-"
+    print(f"the color word: swapped for another, pi(.|o) changes by {word['policy_tv']:.3f} (total variation); "
+          f"[CLS] attention on it per layer: {layers}")
+    print(f"wrote {RunDir(args.run).per_mission_file}")
+    return 0
+
+
+def cmd_visualize(args: argparse.Namespace) -> int:
+    from lambert_tutorial.figures.gif import visualize
+
+    played = visualize(args.run, args.gif, env_id=args.env, episodes=args.episodes, seed=args.seed,
+                       deterministic=not args.sample, attention=args.attention, fps=args.fps, max_steps=args.max_steps)
+    for episode in played:
+        print(f"seed {episode.seed}: {episode.mission!r}, {episode.steps} steps, reward {episode.reward:.2f}")
+    print(f"wrote {args.gif} ({'sampled' if args.sample else 'most likely'} actions)")
+    return 0
+
+
+def cmd_figures(args: argparse.Namespace) -> int:
+    from lambert_tutorial.analysis.curves import unfinished_runs
+    from lambert_tutorial.figures.paper import make_figures
+
+    for path in make_figures(args.runs, args.out, include_unfinished=args.include_unfinished):
+        print(f"wrote {path}")
+    unfinished = [] if args.include_unfinished else unfinished_runs(args.runs)
+    if unfinished:
+        names = ", ".join(str(run.path.relative_to(args.runs)) for run in unfinished)
+        print(f"left out {len(unfinished)} unfinished run(s) from the curves: {names} (--include-unfinished draws them)")
+    return 0
+
+
+def cmd_summarize(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from lambert_tutorial.analysis.curves import first_step_reaching, smoothed_curve
+
+    steps, smooth = smoothed_curve(args.run, args.window)
+    if len(steps) == 0:
+        print(f"{args.run}: no update has finished an episode yet")
+        return 0
+    print(f"{args.run}: mean return over the last {args.window} updates")
+    for i in np.unique(np.linspace(0, len(steps) - 1, min(10, len(steps))).astype(int)):
+        print(f"  step {steps[i]:>10,.0f}: {smooth[i]:.3f}")
+    first = first_step_reaching(args.run, args.level, args.window)
+    print(f"  first reaches {args.level}: " + (f"step {first:,.0f}" if first is not None else "not yet"))
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from lambert_tutorial.analysis.compare import compare_table
+
+    print("\n".join(compare_table(args.runs, args.baseline, args.last)))
+    return 0
+
+
+def cmd_claims(args: argparse.Namespace) -> int:
+    from lambert_tutorial.analysis.claims import claims_table
+
+    print("\n".join(claims_table(args.runs)))
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from lambert_tutorial.bench.stages import run_bench
+
+    run_bench(args.out, args.device, args.preset, args.updates, args.repeats, args.rounds, only=tuple(args.only),
+              subnormals_run=args.subnormals_run)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from lambert_tutorial.runs.sweep import default_jobs
+    from lambert_tutorial.runs.tuning import report, tune
+
+    if not args.report_only:
+        tune(args.out, models=tuple(args.models), jobs=args.jobs or default_jobs(), command=args.command_line)
+    for line in report(args.out, tuple(args.models)):
+        print(line)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Tokenize one real observation and run the three (untrained) agents on it."""
+    seed_everything(args.seed)
+    envs = make_vector_env([args.env], 1)
+    obs = envs.reset(seed=args.seed)
+    envs.close()
+    tokenizer = Tokenizer()
+    tokens = tokenizer.encode(obs["image"], obs["mission"])
+    ids = tokens.input_ids[0]
+    print(f"env {args.env}, seed {args.seed}, mission: {obs['mission'][0]!r}")
+    print(f"{tokenizer.seq_len} tokens, vocabulary of {tokenizer.vocab_size}; the 7x7 view (agent at bottom centre):")
+    for channel, start in (("type", 1), ("color", 1 + N_CELLS)):
+        cells = [tokenizer.describe(int(i)).split(":")[1] for i in ids[start:start + N_CELLS]]
+        print(f"  {channel} tokens:")
+        for row in range(7):
+            print("   " + " ".join(f"{c:>7}" for c in cells[row * 7:(row + 1) * 7]))
+    print("  language part:", " ".join(tokenizer.describe(int(i)) for i in ids[tokenizer.language_start - 1:]))
+    with torch.no_grad():
+        for name in MODELS:
+            agent = make_agent(ModelConfig(name=name), tokenizer)
+            out = agent(tokens)
+            probs = " ".join(f"{p:.2f}" for p in out.logits.softmax(-1)[0].tolist())
+            print(f"{name:>13}: {count_parameters(agent):,} parameters, pi(.|o) = [{probs}], V(o) = {out.value[0]:.3f}")
+    return 0

@@ -1,0 +1,185 @@
+"""The claims table: each verdict follows its rule from the runs' numbers, and missing runs are said so."""
+
+import csv
+import json
+import re
+
+import pytest
+import torch
+
+import lambert_tutorial.analysis.claims as claims
+from lambert_tutorial.agents import AgentOutput
+from lambert_tutorial.analysis.claims import FAILS, HOLDS, LEVEL, UNTESTED, claims_table
+from lambert_tutorial.config import preset_config, to_dict
+from lambert_tutorial.envs import FETCH, GOTO_DOOR, N_ACTIONS
+from lambert_tutorial.grounding import SCENERY, attention_peaks
+from lambert_tutorial.runs.directory import RunDir
+from lambert_tutorial.runs.train import train
+from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
+
+STEP = 8064
+
+
+def fake_run(root, setting, model, seed, returns, per_mission=None):
+    """A run directory whose log holds `returns`, one per update of STEP env steps."""
+    cfg = preset_config("small", setting, model, seed)
+    cfg.total_steps = STEP * len(returns)
+    run = RunDir.of(root, setting, model, seed)
+    run.path.mkdir(parents=True)
+    run.write_config(to_dict(cfg))
+    with open(run.log_file, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["update", "step", "return_mean"])
+        writer.writerows((u + 1, STEP * (u + 1), r) for u, r in enumerate(returns))
+    if per_mission is not None:
+        run.per_mission_file.write_text(json.dumps(per_mission))
+    return run
+
+
+def rising(start, end, n=50):
+    return [start + (end - start) * u / (n - 1) for u in range(n)]
+
+
+def row_of(lines, text):
+    (row,) = [line for line in lines if text in line]
+    return row
+
+
+def test_scratch_holds_when_the_lamberts_start_below_and_end_above_cnn_gru(tmp_path):
+    for seed in range(3):
+        fake_run(tmp_path, "scratch", "lambert", seed, rising(0.01 * seed, 0.9 + 0.01 * seed))
+        fake_run(tmp_path, "scratch", "lambert-noml", seed, rising(0.0, 0.85 - 0.01 * seed))
+        fake_run(tmp_path, "scratch", "cnn-gru", seed, rising(0.5, 0.6))
+    c = claims.scratch_claim(tmp_path)
+    assert c.verdict == HOLDS
+    # the last 20% of the ramps to 0.90, 0.91, 0.92 (updates 40-50): 0.81, 0.82, 0.83, and their bootstrap interval
+    assert re.search(r"lamBERT \(prop\.\) 0\.09 \[0\.08, 0\.10\] → 0\.82 \[0\.81, 0\.83\]", c.ours), c.ours
+
+
+def test_scratch_does_not_hold_when_cnn_gru_ends_above(tmp_path):
+    for seed in range(3):
+        for model in ("lambert", "lambert-noml"):
+            fake_run(tmp_path, "scratch", model, seed, rising(0.0, 0.5 + 0.01 * seed))
+        fake_run(tmp_path, "scratch", "cnn-gru", seed, rising(0.3, 0.9))
+    assert claims.scratch_claim(tmp_path).verdict == FAILS
+
+
+def test_scratch_is_level_when_an_end_difference_is_inside_the_noise_of_the_seeds(tmp_path):
+    for seed, end in enumerate((0.5, 0.7, 0.9)):  # lamBERT's seeds spread around CNN+GRU's end
+        for model in ("lambert", "lambert-noml"):
+            fake_run(tmp_path, "scratch", model, seed, rising(0.0, end))
+        fake_run(tmp_path, "scratch", "cnn-gru", seed, rising(0.4, 0.62 + 0.01 * seed))
+    c = claims.scratch_claim(tmp_path)
+    assert c.verdict == LEVEL, c.ours
+
+
+def test_a_missing_model_or_an_unfinished_run_leaves_the_claim_untested(tmp_path):
+    for model in ("lambert", "lambert-noml"):
+        fake_run(tmp_path, "scratch", model, 0, rising(0.0, 0.9))
+    assert claims.scratch_claim(tmp_path).verdict == UNTESTED  # no CNN+GRU
+    fake_run(tmp_path, "scratch", "cnn-gru", 0, rising(0.5, 0.6, n=10))
+    run = RunDir.of(tmp_path, "scratch", "cnn-gru", 0)
+    cfg = run.read_config()
+    cfg["total_steps"] = 50 * STEP  # planned 50 updates, logged 10
+    run.write_config(cfg)
+    c = claims.scratch_claim(tmp_path)
+    assert c.verdict == UNTESTED and c.ours.startswith("runs missing")
+
+
+def test_multitask_holds_only_when_lambert_is_highest_between_600k_and_800k(tmp_path):
+    for model, level in (("lambert", 0.7), ("lambert-noml", 0.6), ("cnn-gru", 0.65)):
+        fake_run(tmp_path, "multitask", model, 0, [level] * 100)
+    assert claims.multitask_claim(tmp_path).verdict == HOLDS
+    assert "(1 seeds)" in claims.multitask_claim(tmp_path).ours
+    log = RunDir.of(tmp_path, "multitask", "cnn-gru", 0).log_file
+    rows = log.read_text().splitlines()
+    log.write_text("\n".join(rows[:75] + [f"{u},{u * STEP},0.9" for u in range(75, 101)]) + "\n")
+    assert claims.multitask_claim(tmp_path).verdict == FAILS  # CNN+GRU rises above it late
+
+
+def per_mission(phrases, gap=0.3):
+    return {"per_phrase": {p: {"mean": v} for p, v in phrases.items()},
+            "per_task": {"Fetch-5x5-N2": {"gap": gap}, "GoToDoor-5x5": {"gap": gap}}}
+
+
+def test_per_instruction_and_reading_follow_the_evaluations(tmp_path):
+    fake_run(tmp_path, "multitask", "lambert", 0, [0.5], per_mission({"go to the": 0.8, "get a": 0.9}))
+    fake_run(tmp_path, "multitask", "lambert-noml", 0, [0.5], per_mission({"go to the": 0.3, "get a": 0.9}))
+    fake_run(tmp_path, "multitask", "cnn-gru", 0, [0.5], per_mission({"go to the": 0.7, "get a": 0.8}, gap=0.1))
+    c = claims.per_instruction_claim(tmp_path)
+    assert c.verdict == HOLDS and 'lowest on "go to the" 0.30' in c.ours
+    assert claims.reading_claim(tmp_path).verdict == FAILS  # CNN+GRU's gap 0.1 < 0.2
+    RunDir.of(tmp_path, "multitask", "cnn-gru", 0).per_mission_file.write_text(
+        json.dumps(per_mission({"go to the": 0.85, "get a": 0.8})))
+    assert claims.per_instruction_claim(tmp_path).verdict == FAILS
+    assert claims.reading_claim(tmp_path).verdict == HOLDS
+
+
+def test_transfer_holds_when_every_model_beats_its_scratch_run_and_lambert_leads(tmp_path):
+    for model, (t, s) in {"lambert": (0.8, 0.3), "lambert-noml": (0.7, 0.3), "cnn-gru": (0.6, 0.5)}.items():
+        fake_run(tmp_path, "transfer", model, 0, [t] * 25)
+        fake_run(tmp_path, "scratch", model, 0, [s] * 50)
+    assert claims.transfer_claim(tmp_path).verdict == HOLDS
+    fake_run(tmp_path, "transfer", "cnn-gru", 1, [0.2] * 25)  # a second seed drags CNN+GRU under its scratch run
+    assert claims.transfer_claim(tmp_path).verdict == FAILS
+
+
+class ThingAttention(torch.nn.Module):
+    """Scripted attention: [CLS] of every head puts all weight on the first object or door cell's type token."""
+
+    def forward(self, tokens, need_mlm=False, need_weights=False, read_out=None) -> AgentOutput:
+        ids, tok = tokens.input_ids, Tokenizer()
+        b, length = ids.shape
+        attention = torch.full((b, 4, length, length), 1e-6)
+        for i, row in enumerate(ids):
+            things = [k for k in range(N_CELLS) if int(row[1 + k]) - tok.type_offset not in SCENERY]
+            if things:
+                attention[i, :, 0, 1 + things[0]] = 1.0
+        return AgentOutput(torch.zeros(b, N_ACTIONS), torch.zeros(b), attentions=[attention] * 3)
+
+
+def test_attention_peaks_counts_where_each_head_looks():
+    peaks = attention_peaks(ThingAttention(), Tokenizer(), (FETCH, GOTO_DOOR), n_obs=300)
+    types = peaks["type_on_object_or_door"]
+    assert types["per_head"] == [1.0] * 4 and 0 < types["chance"] < 0.2 and types["observations"] > 50
+    assert peaks["layer"] == 2
+
+
+def test_the_attention_rows_need_a_finished_run_and_compare_with_the_untrained_network(tmp_path, monkeypatch):
+    cfg = preset_config("quick", "multitask", "lambert", 0)
+    assert all(c.verdict == UNTESTED for c in claims.attention_claims(tmp_path))
+    train(cfg, tmp_path, progress=False)
+    calls, observations = [], [1000]
+
+    def fake_peaks(agent, tokenizer, env_ids, layer):
+        calls.append(agent)
+        level = 0.9 if len(calls) % 2 else 0.6  # the trained model first, then the untrained one
+        return {k: {"per_head": [0.1, level], "chance": 0.05, "observations": observations[0]}
+                for k in claims.ATTENTION_KINDS}
+
+    monkeypatch.setattr(claims, "attention_peaks", fake_peaks)
+    rows = claims.attention_claims(tmp_path)
+    assert [c.verdict for c in rows] == [HOLDS] * 3 and "best head 2: 0.90 [0.88, 0.92]" in rows[0].ours
+    observations[0] = 10  # 9 of 10 against 6 of 10: inside the binomial intervals
+    assert [c.verdict for c in claims.attention_claims(tmp_path)] == [LEVEL] * 3
+    assert not all(torch.equal(a, b) for a, b in zip(calls[0].state_dict().values(), calls[1].state_dict().values()))
+
+
+def test_the_table_has_a_row_per_claim_and_refuses_a_missing_directory(tmp_path):
+    lines = claims_table(tmp_path)
+    assert len(lines) == 2 + 8 and all(UNTESTED in line for line in lines[2:])
+    assert "Multitask" in row_of(lines, "600–800k")
+    with pytest.raises(FileNotFoundError, match="nowhere"):
+        claims_table(tmp_path / "nowhere")
+
+
+def test_transfer_untested_names_what_is_missing_first_the_transfer_runs_then_the_scratch_runs(tmp_path):
+    for model in ("lambert", "lambert-noml"):
+        fake_run(tmp_path, "transfer", model, 0, [0.5] * 25)
+    assert "transfer runs of every model" in claims.transfer_claim(tmp_path).ours  # no CNN+GRU transfer
+    fake_run(tmp_path, "transfer", "cnn-gru", 0, [0.5] * 25)
+    for model in ("lambert", "lambert-noml", "cnn-gru"):
+        fake_run(tmp_path, "scratch", model, 0, [0.3] * 10)  # 10 of the 25 updates the comparison needs
+    c = claims.transfer_claim(tmp_path)
+    assert c.verdict == UNTESTED and c.ours == "runs missing: scratch runs of every model, to the transfer budget " \
+                                               "of 201,600 steps"

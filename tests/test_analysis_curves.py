@@ -1,0 +1,50 @@
+"""analysis/curves.py: runs read back as curves, by setting and model."""
+
+import numpy as np
+
+from lambert_tutorial.analysis.curves import first_step_reaching, load_curves, smoothed_curve
+from lambert_tutorial.cli.parser import main
+from lambert_tutorial.runs.directory import RunDir
+from lambert_tutorial.runs.log import RunLog
+
+
+def fake_run(root, returns, setting="scratch", model="cnn-gru", seed=0):
+    run = root / setting / model / f"seed{seed}"
+    log = RunLog(run / "log.csv", ["update", "step", "return_mean"])
+    for i, r in enumerate(returns, start=1):
+        log.append({"update": i, "step": 100 * i, **({} if r is None else {"return_mean": r})})
+    return run
+
+
+def test_curves_skip_updates_without_episodes_and_smooth_over_a_window(tmp_path):
+    run = fake_run(tmp_path, [0.0, None, 0.3, 0.6, 0.9])
+    steps, smooth = smoothed_curve(run, window=2)
+    np.testing.assert_array_equal(steps, [100, 300, 400, 500])
+    np.testing.assert_allclose(smooth, [0.0, 0.15, 0.45, 0.75])
+    assert first_step_reaching(run, 0.4, window=2) == 400
+    assert first_step_reaching(run, 0.8, window=2) is None
+    curves = load_curves(tmp_path)
+    assert list(curves["scratch"]) == ["cnn-gru"] and curves["multitask"] == {}
+
+
+def test_any_column_reads_as_a_curve_and_models_that_never_log_it_are_left_out(tmp_path):
+    lambert = tmp_path / "multitask" / "lambert" / "seed0"
+    log = RunLog(lambert / "log.csv", ["update", "step", "return_mean", "loss_mask"])
+    for i, loss in enumerate([0.9, None, 0.2], start=1):
+        log.append({"update": i, "step": 100 * i, "return_mean": 0.1, **({} if loss is None else {"loss_mask": loss})})
+    noml = tmp_path / "multitask" / "lambert-noml" / "seed0"
+    log = RunLog(noml / "log.csv", ["update", "step", "return_mean", "loss_mask"])
+    log.append({"update": 1, "step": 100, "return_mean": 0.1})
+    steps, loss = RunDir(lambert).curve("loss_mask")
+    np.testing.assert_array_equal(steps, [100, 300])
+    np.testing.assert_allclose(loss, [0.9, 0.2])
+    assert len(RunDir(noml).curve("loss_mask")[0]) == 0
+    assert list(load_curves(tmp_path, ("multitask",), column="loss_mask")["multitask"]) == ["lambert"]
+    assert list(load_curves(tmp_path, ("multitask",))["multitask"]) == ["lambert", "lambert-noml"]
+
+
+def test_summarize_prints_the_first_step_at_the_level(tmp_path, capsys):
+    run = fake_run(tmp_path, [0.1, 0.5, 0.9, 0.9])
+    assert main(["summarize", "--run", str(run), "--level", "0.5", "--window", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "first reaches 0.5: step 200" in out and "step        400: 0.900" in out

@@ -1,0 +1,48 @@
+"""The presets take what the ablations chose (docs/ablations.md), and the shipped proof run trained with them reads."""
+
+import csv
+import json
+
+import pytest
+
+from lambert_tutorial.agents import MODEL_NAMES
+from lambert_tutorial.config import from_dict, preset_config
+from lambert_tutorial.notebook import SHIPPED
+from lambert_tutorial.runs.directory import RunDir
+
+PROOF_RUN = SHIPPED / "multitask" / "lambert" / "seed0"
+# docs/ablations.md, "Chosen": B and lr made lamBERT read; the rest kept the paper's method (Algorithm 1, Table 1).
+CHOSEN = {"minibatch_size": 144, "lr": 1e-3, "epochs": 4, "entropy_coef": 0.01, "grad_clip": "joint",
+          "warmup_steps": 0}
+
+
+def chosen_values(cfg):
+    return ({k: getattr(cfg.ppo, k) for k in CHOSEN}, cfg.mask.rate, cfg.model.bert.pre_ln)
+
+
+@pytest.mark.parametrize("preset", ["small", "paper"])
+@pytest.mark.parametrize("model", MODEL_NAMES)
+def test_the_presets_take_the_chosen_values_for_every_model(preset, model):
+    for setting in ("multitask", "scratch", "transfer"):
+        assert chosen_values(preset_config(preset, setting, model, 0)) == (CHOSEN, None, False)
+
+
+def test_the_shipped_proof_run_trained_with_the_chosen_values_and_reads_both_tasks():
+    cfg = RunDir(PROOF_RUN).config()
+    assert (cfg.preset, cfg.setting, cfg.total_steps) == ("small", "multitask", 806_400)
+    assert chosen_values(cfg) == (CHOSEN, None, False)
+    per_task = json.loads((PROOF_RUN / "per_mission.json").read_text())["per_task"]
+    assert set(per_task) == {"Fetch-5x5-N2", "GoToDoor-5x5"}
+    assert all(t["gap"] >= 0.2 and t["episodes"] >= 500 for t in per_task.values())  # clearly reading, on each task
+    with open(PROOF_RUN / "log.csv", newline="") as f:
+        mask_loss = [float(r["loss_mask"]) for r in csv.DictReader(f)]
+    assert len(mask_loss) == 100 and mask_loss[-1] < mask_loss[0] / 2  # the mask loss falls
+
+
+def test_a_config_json_older_than_the_time_limit_field_reads_as_the_bootstrapped_runs_it_describes():
+    from lambert_tutorial.config import quick, to_dict
+
+    data = to_dict(quick())
+    assert from_dict(data).ppo.time_limit == "terminal"  # today's default, recorded
+    del data["ppo"]["time_limit"]
+    assert from_dict(data).ppo.time_limit == "bootstrap"  # how every run before the field was trained
