@@ -187,4 +187,3 @@ def make_agent(cfg: ModelConfig, tokenizer: Tokenizer, n_actions: int = N_ACTION
 def count_parameters(module: nn.Module) -> int:
     """Number of trainable parameters."""
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
-

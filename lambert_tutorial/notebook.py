@@ -100,11 +100,15 @@ def train_live(params: Parameters, setting: str, models=MODEL_NAMES, env: str | 
     """
     from IPython.display import display
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
 
-    fig = Figure(figsize=(7, 3.2), layout="constrained")
+    from lambert_tutorial.figures.plots import below, thousands
+
+    fig = Figure(figsize=(7, 3.8), layout="constrained")
     ax = fig.add_subplot()
     title = f"{setting}, {task_name(env)}" if env else setting
     ax.set(xlabel="env steps", ylabel="mean return", ylim=(0, 1), title=f"{title}: live")
+    ax.xaxis.set_major_formatter(FuncFormatter(thousands))
     if target is not None:
         ax.axhline(target, color="0.4", linestyle="--", linewidth=1, label=f"target {target:g}")
     handle = display(fig, display_id=True)  # None outside IPython: a script just trains
@@ -131,7 +135,7 @@ def train_live(params: Parameters, setting: str, models=MODEL_NAMES, env: str | 
                 cfg.total_steps = steps
             train(cfg, params.runs, progress=False, on_update=redraw)
     ax.set_title(f"{title}: done in {time.perf_counter() - start:.0f} s")
-    ax.legend(fontsize=7)
+    below(ax)
     show(fig)
     return fig
 

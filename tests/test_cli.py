@@ -299,8 +299,6 @@ def test_an_out_that_cannot_be_written_gives_one_line_and_exit_2_with_nothing_cr
     assert files_of(tmp_path) == {"file": b"not a directory"}
 
 
-
-
 @pytest.mark.parametrize("args, message", [
     (TRAIN + ["--seed", "abc"], "argument --seed: invalid int value: 'abc'"),
     (TRAIN + ["--seed", "1.5"], "argument --seed: invalid int value: '1.5'"),

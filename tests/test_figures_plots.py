@@ -129,14 +129,43 @@ def test_reward_curves_line_data_equals_mean_band_and_band_is_half_sigma(curves)
     np.testing.assert_allclose(verts[:, 1].max(), (mean + 0.5 * std).max())
 
 
-def test_reward_curves_missing_setting_says_no_runs(curves):
+def test_no_panel_without_runs_is_drawn_and_no_runs_at_all_is_one_panel_saying_so(curves):
     del curves["multitask"]
     fig = reward_curves(curves)
-    texts = [t.get_text() for t in fig.axes[1].texts]
-    assert texts == ["no runs"]
-    assert fig.axes[1].get_lines() == []
-    assert [t.get_text() for t in fig.axes[0].texts] == []
-    assert reward_curves({}).axes[2].texts[0].get_text() == "no runs"
+    assert [ax.get_title() for ax in fig.axes] == ["(a) From scratch: GoToObject", "(c) Transfer: GoToObject"]
+    assert all(ax.get_lines() and not ax.texts for ax in fig.axes)
+    assert len(reward_curves({"scratch": curves["scratch"]}).axes) == 1  # one setting's notebook: one panel
+    (empty,) = reward_curves({}).axes
+    assert [t.get_text() for t in empty.texts] == ["no runs"] and empty.get_lines() == []
+
+
+def drawn(fig: Figure) -> Figure:
+    fig.draw_without_rendering()  # where legends go and whether an axis takes an offset is decided at drawing
+    return fig
+
+
+def test_a_legend_covers_no_curve_it_sits_below_its_panel(curves):
+    for fig in (reward_curves(curves, chance={"scratch": 0.1}), curve_panels({"one": curves["scratch"]})):
+        for ax in drawn(fig).axes:
+            legend, panel = ax.get_legend().get_window_extent(), ax.get_window_extent()
+            assert legend.y1 <= panel.y0  # wholly under the axes: no stretch of any curve is hidden
+
+
+def test_panels_a_text_compares_share_their_x_range(curves):
+    short = {m: [(steps[: len(steps) // 2], values[: len(values) // 2]) for steps, values in seeds]
+             for m, seeds in curves["transfer"].items()}  # a budget half as long, as transfer's against scratch
+    apart = drawn(reward_curves({"scratch": curves["scratch"], "transfer": short})).axes
+    assert apart[0].get_xlim() != apart[1].get_xlim()
+    shared = drawn(reward_curves({"scratch": curves["scratch"], "transfer": short}, sharex=True)).axes
+    assert shared[0].get_xlim() == shared[1].get_xlim()
+
+
+def test_curve_axes_have_no_offset_label():
+    """Env steps near a million and returns near 1 are written out, never as '1e6' or '+0.9' beside the axis."""
+    steps = np.linspace(1_000_000, 1_000_800, 11)
+    fig = drawn(curve_panels({"late": {"lambert": [(steps, 0.9 + 1e-6 * np.arange(11))]}}, ylim=None))
+    for axis in (fig.axes[0].xaxis, fig.axes[0].yaxis):
+        assert axis.get_offset_text().get_text() == ""
 
 
 def test_reward_curves_draw_the_random_policy_dashed_and_stamp_untrained_runs(curves):
@@ -159,6 +188,7 @@ def test_curve_panels_give_each_entry_its_panel_its_chance_line_and_an_open_axis
     assert curve_panels(panels).axes[2].get_ylim() == (0, 1)
 
 # --- reward_per_mission ------------------------------------------------------------------------
+
 
 @pytest.fixture
 def results():
@@ -251,6 +281,3 @@ def test_reward_curves_show_seeds_without_common_steps_as_separate_lines():
 
 
 # --- frame strip of a successful episode -------------------------------------------------------
-
-
-

@@ -63,7 +63,6 @@ def test_no_notebook_reads_or_writes_runs_of_its_own_choosing(path):
     assert not hard_coded, f"code cells {hard_coded} of {path.name} name ../runs or ../results themselves"
 
 
-
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
 def test_outputs_name_no_directory_of_the_machine_that_ran_them(path):
     # a reader's checkout is elsewhere: outputs name runs relative to the repository (or to a temporary P.runs)
@@ -73,6 +72,7 @@ def test_outputs_name_no_directory_of_the_machine_that_ran_them(path):
              for i, c in enumerate(code_cells(path)) for o in c["outputs"]]
     found = [i for i, text in texts if machine_paths.search(text)]
     assert not found, f"outputs of code cells {found} of {path.name} name a directory of the machine that ran them"
+
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
 def test_has_asserts(path):

@@ -40,14 +40,14 @@ def test_the_report_lists_every_run_and_names_the_choice_once_every_point_has_bo
 
     def fake(point, seed, level, collapsed=False):
         run = run_dir_of(tmp_path, point, Job(SETTING, "cnn-gru", seed))
-        run.mkdir(parents=True)
+        run.path.mkdir(parents=True)
         spread = 0.0 if collapsed else 0.1
-        with open(run / "log.csv", "w", newline="") as f:
+        with open(run.log_file, "w", newline="") as f:
             writer = csv.writer(f)
             writer.writerow(columns)
             writer.writerows([u, u * 8064, level, 60.0 * u, 1.0, spread, spread, 0.2, "", 0.0, 0.01, 1.0]
                              for u in range(1, 11))
-        (run / "per_mission.json").write_text(json.dumps({"per_task": {"GoToDoor-5x5": {"gap": 0.5}}}))
+        run.per_mission_file.write_text(json.dumps({"per_task": {"GoToDoor-5x5": {"gap": 0.5}}}))
 
     for i, point in enumerate(GRID):
         for seed in SEEDS:
@@ -116,6 +116,6 @@ def test_the_report_leaves_out_a_run_that_has_logged_nothing_yet(tmp_path):
     from lambert_tutorial.runs.tuning import SETTING, report, run_dir_of
 
     run = run_dir_of(tmp_path, GRID[0], Job(SETTING, "lambert", SEEDS[0]))
-    run.mkdir(parents=True)
-    (run / "log.csv").write_text("update,step,return_mean\n")  # the header of a run that just started
+    run.path.mkdir(parents=True)
+    run.log_file.write_text("update,step,return_mean\n")  # the header of a run that just started
     assert report(tmp_path, ("lambert",)) == report(tmp_path / "nothing", ("lambert",))

@@ -10,7 +10,7 @@ import torch
 from lambert_tutorial.agents import MODEL_NAMES
 from lambert_tutorial.cli.commands import EVAL_EPISODES
 from lambert_tutorial.config import preset_config
-from lambert_tutorial.runs.directory import RunDir
+from lambert_tutorial.runs.directory import RunDir, flatten_config
 from lambert_tutorial.runs.evaluation import evaluate
 from lambert_tutorial.runs.sweep import SEEDS, SWEEP_ORDER
 
@@ -65,6 +65,10 @@ def test_a_shipped_run_evaluated_again_gives_back_its_per_mission_figures(tmp_pa
     shipped = RunDir.of(SHIPPED, "scratch", "cnn-gru", 0)
     copy = RunDir(shutil.copytree(shipped.path, tmp_path / "seed0", ignore=shutil.ignore_patterns(RunDir.PER_MISSION)))
     again, before = evaluate(copy.path, EVAL_EPISODES, "cpu"), shipped.per_mission()
-    for key in ("episodes", "return_mean", "counterfactual_mean", "per_task", "per_phrase"):
-        assert again[key] == pytest.approx(before[key], abs=1e-9), key  # the same episodes, action for action
-    assert again["color_word"] == pytest.approx(before["color_word"], rel=1e-4)  # floats of another CPU may round apart
+    played = lambda result: flatten_config({k: result[k] for k in ("episodes", "return_mean", "counterfactual_mean",
+                                                                     "per_task", "per_phrase")})
+    assert played(again) == pytest.approx(played(before), abs=1e-9)  # the same episodes, action for action
+    word, shipped_word = again["color_word"], before["color_word"]  # floats another CPU may round apart in the end
+    assert word["observations"] == shipped_word["observations"]
+    for key in ("policy_tv", "cls_attention_by_layer"):
+        assert word[key] == pytest.approx(shipped_word[key], rel=1e-4), key

@@ -205,4 +205,3 @@ def table(result: dict) -> list[str]:
         lines.append(row("  the same, flushed to zero (as training does)", subnormals["flushed"]) +
                      f"   ratio {subnormals['ratio_of_medians']:.2f}")
     return lines
-

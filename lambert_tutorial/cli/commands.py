@@ -18,7 +18,6 @@ EVAL_EPISODES = 1000  # per run and mission kind: the standard error of a mean r
 QUICK_EVAL_EPISODES = 16  # the quick preset shows the pipeline, not numbers
 
 
-
 def cmd_train(args: argparse.Namespace) -> int:
     from lambert_tutorial.runs.train import train
 

@@ -95,7 +95,13 @@ def _curve_panel(ax: Axes, runs: Mapping[str, list[Curve]] | None, band: float) 
         (line,) = ax.plot(grid, mean, color=color, label=_seeds_label(model, len(runs[model])))
         ax.fill_between(grid, mean - band * std, mean + band * std, color=line.get_color(), alpha=0.25,
                         linewidth=0)
-    ax.legend(loc="best")  # curves may end high or low: let matplotlib find the emptiest corner
+    below(ax)
+
+
+def below(ax: Axes) -> None:
+    """The legend under the panel, outside it: inside, "best" still sits on some stretch of some curve (a start is
+    what a reader of these curves looks at first)."""
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=8, frameon=False)
 
 
 def thousands(x: float, _pos: object = None) -> str:
@@ -111,17 +117,20 @@ def _chance_line(ax: Axes, level: float | None) -> None:
 
 def curve_panels(panels: Mapping[str, Mapping[str, list[Curve]] | None], band: float = 0.5,
                  chance: Mapping[str, float] | None = None, ylabel: str = "return",
-                 ylim: tuple[float, float] | None = (0, 1), stamp_text: str | None = None) -> Figure:
+                 ylim: tuple[float, float] | None = (0, 1), stamp_text: str | None = None,
+                 sharex: bool = False) -> Figure:
     """One panel per entry of `panels` (title -> model -> one curve per seed) against env steps: a mean line and
-    a shaded mean ± band·σ over seeds per model; `chance[title]`, the random policy's level, dashed."""
-    fig = Figure(figsize=(5 * len(panels), 4.2), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(panels)))
+    a shaded mean ± band·σ over seeds per model; `chance[title]`, the random policy's level, dashed. `sharex`:
+    one x range for all, for panels a text compares."""
+    fig = Figure(figsize=(5 * len(panels), 4.8), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(panels), sharex=sharex))
     for ax, (title, runs) in zip(axes, panels.items()):
         _chance_line(ax, (chance or {}).get(title))
         _curve_panel(ax, runs, band)
         ax.set_title(title)
         ax.set_xlabel("env steps")
         ax.xaxis.set_major_formatter(FuncFormatter(thousands))
+        ax.ticklabel_format(axis="y", useOffset=False)  # a loss near 0.69 reads as 0.69, not "+6.9e-1"
         ax.set_ylabel(ylabel)
         if ylim is not None:
             ax.set_ylim(*ylim)  # MiniGrid rewards lie in [0, 1]; a fixed axis keeps panels comparable
@@ -129,12 +138,15 @@ def curve_panels(panels: Mapping[str, Mapping[str, list[Curve]] | None], band: f
 
 
 def reward_curves(curves: Mapping[str, Mapping[str, list[Curve]]], band: float = 0.5,
-                  chance: Mapping[str, float] | None = None, stamp_text: str | None = None) -> Figure:
-    """Fig. 4: one panel per setting (a)-(c), mean return vs env steps, shaded mean ± band·σ over seeds;
-    `chance[setting]`, the random policy's return, dashed; `stamp_text` (e.g. 'not trained') across the figure."""
-    return curve_panels({SETTING_TITLES[s]: curves.get(s) for s in SETTINGS}, band,
-                        chance={SETTING_TITLES[s]: level for s, level in (chance or {}).items()},
-                        stamp_text=stamp_text)
+                  chance: Mapping[str, float] | None = None, stamp_text: str | None = None,
+                  settings: Sequence[str] | None = None, sharex: bool = False) -> Figure:
+    """Fig. 4: one panel per setting (a)-(c) that has runs (`settings`: these, in this order), mean return vs env
+    steps, shaded mean ± band·σ over seeds; `chance[setting]`, the random policy's return, dashed; `stamp_text`
+    (e.g. 'not trained') across the figure. With no runs at all, one panel says so."""
+    shown = [s for s in (settings or SETTINGS) if any(curves.get(s, {}).values())] or list(settings or SETTINGS)[:1]
+    return curve_panels({SETTING_TITLES[s]: curves.get(s) for s in shown}, band,
+                        chance={SETTING_TITLES[s]: level for s, level in (chance or {}).items() if s in shown},
+                        stamp_text=stamp_text, sharex=sharex)
 
 
 def _phrase_stats(seeds: list[Mapping[str, float]], phrases: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:

@@ -15,7 +15,7 @@ import torch
 from tqdm.auto import tqdm
 
 from lambert_tutorial.agents import MODELS, make_agent, spec_of
-from lambert_tutorial.config import GRAD_CLIPS, TIME_LIMITS, VALUE_HEADS, ExperimentConfig, from_dict, to_dict
+from lambert_tutorial.config import GRAD_CLIPS, TIME_LIMITS, VALUE_HEADS, ExperimentConfig, to_dict
 from lambert_tutorial.envs import Episode, env_missions, make_vector_env, task_name
 from lambert_tutorial.evaluate import reading_probe
 from lambert_tutorial.health import HEALTH_COLUMNS, representation_health
@@ -147,8 +147,6 @@ def note_what_differs(state: dict) -> None:
         if saved is not None and saved != now:
             print(f"note: this run was trained with {what.format(saved)} and resumes with {what.format(now)}; it "
                   f"continues correctly but not bit-identically ({remedy.format(saved)} for that)", file=sys.stderr)
-
-
 
 
 @dataclass

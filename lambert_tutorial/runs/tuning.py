@@ -154,12 +154,12 @@ def link_reset_sources(out: Path, transfer: list[Task]) -> None:
             source.symlink_to(Path("..") / task.directory.removesuffix("_reset") / "multitask")
 
 
-def log_rows(run: RunDir) -> list[dict[str, float]]:
+def log_rows(run: RunDir | Path) -> list[dict[str, float]]:
     """log.csv as numbers, empty cells NaN."""
-    return [{k: float(v) if v else math.nan for k, v in row.items()} for row in run.log_rows()]
+    return [{k: float(v) if v else math.nan for k, v in row.items()} for row in RunDir(run).log_rows()]
 
 
-def run_summary(run: RunDir) -> dict:
+def run_summary(run: RunDir | Path) -> dict:
     """What the selection and docs/ablations.md read from one finished run: the mean training return over the
     last LAST_SHARE of its updates, whether it collapsed there, the health at its end, and its wall time."""
     rows = log_rows(run)
