@@ -119,3 +119,43 @@ def test_the_report_leaves_out_a_run_that_has_logged_nothing_yet(tmp_path):
     run.path.mkdir(parents=True)
     run.log_file.write_text("update,step,return_mean\n")  # the header of a run that just started
     assert report(tmp_path, ("lambert",)) == report(tmp_path / "nothing", ("lambert",))
+
+
+def test_weights_are_kept_only_where_a_later_run_starts_from_them_and_an_evaluated_run_is_never_retrained(
+        tmp_path, capsys):
+    from lambert_tutorial.cli import main
+    from lambert_tutorial.runs.files import save_checkpoint
+    from lambert_tutorial.runs.sweep import Job, JobOptions
+    from lambert_tutorial.runs.tuning import (SETTING, Task, drop_unused_weights, followup_tasks, link_reset_sources,
+                                              run_of, run_tasks)
+
+    chosen, other = Point(1e-3, 144), Point(3e-4, 144)
+    multitask, transfer = followup_tasks({"cnn-gru": chosen})
+    grid = [Task(p.name, Job(SETTING, m, s), p.overrides) for p in (chosen, other) for m in ("cnn-gru", "lambert")
+            for s in SEEDS]
+    tasks = grid + multitask + transfer
+    for task in tasks:  # every run finished and evaluated
+        run = run_of(tmp_path, task)
+        save_checkpoint(run.weights, {"agent": {}, "update": 1, "step": 1, "complete": True, "wall_s": 1.0})
+        run.per_mission_file.write_text("{}")
+        run.log_file.write_text("update,step,return_mean,wall_s\n1,8064,0.5,60\n")
+    link_reset_sources(tmp_path, transfer)
+    drop_unused_weights(tmp_path, tasks, {"cnn-gru": chosen})  # lamBERT's grid is not finished: no choice yet
+    kept = {(t.directory, t.job.setting, t.job.model, t.job.seed) for t in tasks
+            if run_of(tmp_path, t).weights.exists()}
+    assert kept == {(chosen.name, SETTING, "cnn-gru", 100), (chosen.name, SETTING, "cnn-gru", 101),
+                    (chosen.name, SETTING, "cnn-gru", 102),  # the transfer follow-ups start from these three
+                    (chosen.name, SETTING, "lambert", 100), (other.name, SETTING, "lambert", 100)}  # until chosen
+    assert (tmp_path / f"{chosen.name}_reset" / SETTING / "cnn-gru" / "seed100" / "weights.pt").exists()  # the link
+    drop_unused_weights(tmp_path, tasks, {"cnn-gru": chosen, "lambert": other})
+    lambert_at = {(t.directory, t.job.seed): run_of(tmp_path, t) for t in grid if t.job.model == "lambert"}
+    assert lambert_at[(other.name, 100)].weights.exists()  # chosen now: its transfer follow-up starts here
+    assert not lambert_at[(chosen.name, 100)].weights.exists()  # the point lamBERT did not choose
+    dropped = lambert_at[(other.name, 101)]  # evaluated, its weights dropped
+    args = ["train", "--setting", "multitask", "--model", "lambert", "--seed", "101", "--preset", "small",
+            "--out", str(dropped.path.parents[2])] + [a for o in other.overrides for a in ("--set", o)]
+    capsys.readouterr()
+    assert main(args) == 2 and "is a finished, evaluated run that keeps no weights" in capsys.readouterr().err
+    assert run_tasks(tmp_path, grid, 1, False, "again", JobOptions()) == [run_of(tmp_path, t).path for t in grid]
+    assert all(run_of(tmp_path, t).log_rows() == [{"update": "1", "step": "8064", "return_mean": "0.5", "wall_s": "60"}]
+               for t in grid)  # skipped, not trained anew

@@ -117,6 +117,9 @@ def prepare(cfg: ExperimentConfig, out: Path, run: RunDir) -> tuple[bool, Path |
     resuming = run.checkpoint.exists()
     if resuming or run.weights.exists():
         check_resumable(run, cfg)
+    elif run.per_mission_file.exists():  # never train anew over an evaluated result
+        raise RunError(f"{run.path} is a finished, evaluated run that keeps no weights (the tuning protocol drops "
+                       "them where no run starts from them); there is nothing to train, and nothing to resume from")
     source = transfer_source(cfg, out) if cfg.setting == "transfer" and not resuming else None
     return resuming, source
 

@@ -99,14 +99,48 @@ def followup_tasks(chosen: dict[str, Point]) -> tuple[list[Task], list[Task]]:
     return multitask, transfer
 
 
+def run_of(out: Path, task: Task) -> RunDir:
+    return RunDir.of(Path(out) / task.directory, *task.job)
+
+
+def starts_others(task: Task, chosen: dict[str, Point]) -> bool:
+    """Whether a later run of the protocol starts from this run's final weights: a multitask run of the grid, of a
+    seed the transfer follow-ups use, at its model's chosen point (at every point while the choice is not made)."""
+    point = next((p for p in GRID if p.name == task.directory), None)
+    if point is None or task.job.setting != SETTING or task.job.seed not in followup_seeds(task.job.model):
+        return False
+    return chosen.get(task.job.model, point) == point
+
+
+def drop_unused_weights(out: Path, tasks: list[Task], chosen: dict[str, Point]) -> list[Path]:
+    """Delete the final weights of the evaluated runs among `tasks` that no later run starts from: their log.csv,
+    per_mission.json and history.json are the protocol's record, and 0.4-0.7 MB a run would not fit results/ in
+    the 40 MB it may hold. A symlinked directory (<point>_reset/multitask) is never one of `tasks`."""
+    dropped = []
+    for task in tasks:
+        run = run_of(out, task)
+        if run.per_mission_file.exists() and run.weights.exists() and not starts_others(task, chosen):
+            run.weights.unlink()
+            dropped.append(run.weights)
+    return dropped
+
+
+def chosen_points(out: Path, models) -> dict[str, Point]:
+    return {model: choice for model in models if (choice := choice_of(out, model)) is not None}
+
+
 def run_tasks(out: Path, tasks: list[Task], jobs: int, progress: bool, desc: str, options: JobOptions) -> list[Path]:
-    """Train and evaluate `tasks`, `jobs` at a time with 1/jobs of the threads each (finished runs are skipped,
-    unfinished ones resume), keeping their final weights only. A run that fails does not stop the others; RunError
-    names them all at the end."""
+    """Train and evaluate `tasks`, `jobs` at a time with 1/jobs of the threads each (evaluated runs are skipped,
+    unfinished ones resume), keeping final weights only where a later run starts from them (drop_unused_weights).
+    A run that fails does not stop the others; RunError names them all at the end."""
     threads = max(1, torch.get_num_threads() // jobs)
     work = partial(run_job, preset=PRESET, threads=threads)
-    runs, pending, running, failed = [], list(tasks), {}, {}
-    bar = tqdm(total=len(tasks), unit="run", desc=f"{desc} ({jobs} jobs x {threads} threads)", disable=not progress)
+    models = sorted({task.job.model for task in tasks})
+    runs = [run_of(out, t).path for t in tasks if run_of(out, t).per_mission_file.exists()]
+    drop_unused_weights(out, tasks, chosen_points(out, models))
+    pending, running, failed = [t for t in tasks if not run_of(out, t).per_mission_file.exists()], {}, {}
+    bar = tqdm(total=len(tasks), initial=len(runs), unit="run", desc=f"{desc} ({jobs} jobs x {threads} threads)",
+               disable=not progress)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                              max_tasks_per_child=1) as pool:
         while pending or running:
@@ -119,6 +153,7 @@ def run_tasks(out: Path, tasks: list[Task], jobs: int, progress: bool, desc: str
                 task = running.pop(future)
                 try:
                     runs.append(future.result())
+                    drop_unused_weights(out, tasks, chosen_points(out, models))
                     bar.write(f"finished {task}")
                 except Exception as e:  # noqa: BLE001 (any failure of one run: reported with the others at the end)
                     failed[str(task)] = f"{type(e).__name__}: {e}"
@@ -137,8 +172,7 @@ def tune(out: Path, models=MODEL_NAMES, seeds=SEEDS, jobs: int = 1, progress: bo
     options = JobOptions(episodes=episodes, command=command)
     grid = [Task(point.name, job, point.overrides) for point, job in tuning_jobs(models, seeds)]
     runs = run_tasks(out, grid, jobs, progress, "tuning grid", options)
-    chosen = {model: choice for model in models if (choice := choice_of(out, model)) is not None}
-    multitask, transfer = followup_tasks(chosen)
+    multitask, transfer = followup_tasks(chosen_points(out, models))
     runs += run_tasks(out, multitask, jobs, progress, "at the chosen points, multitask", options)
     link_reset_sources(out, transfer)
     return runs + run_tasks(out, transfer, jobs, progress, "at the chosen points, transfer", options)
