@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from matplotlib.patches import Rectangle
 
+from lambert_tutorial.envs import ACTION_NAMES
 from lambert_tutorial.figures.attention import WORD_START, attention_figure, explorer_view, split_cls_row
 from lambert_tutorial.figures.plots import NOT_TRAINED
 
@@ -69,3 +70,15 @@ def test_attention_figure_rows_are_steps_on_one_scale_layer_and_errors(recording
         attention_figure(recording.frames, recording.cls_rows, recording.words, layer=3)
     with pytest.raises(ValueError, match="steps"):
         attention_figure(recording.frames, recording.cls_rows, recording.words, steps=[5])
+
+
+def test_each_row_of_fig_6_names_the_action_taken_there_and_pi_of_it(recording):
+    fig = attention_figure(recording.frames, recording.cls_rows, recording.words, steps=[0, 3],
+                           actions=recording.actions, probs=recording.probs)
+    per_step = 2 + 2 * 4
+    for row, t in enumerate((0, 3)):
+        action = int(recording.actions[t])
+        assert fig.axes[row * per_step].get_title() == (
+            f"step {t}: {ACTION_NAMES[action]} (pi {recording.probs[t, action]:.2f})")
+    plain = attention_figure(recording.frames, recording.cls_rows, recording.words, steps=[1])
+    assert plain.axes[0].get_title() == "step 1"  # without the actions, the step alone

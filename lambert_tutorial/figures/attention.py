@@ -14,7 +14,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from lambert_tutorial.envs import VIEW_SIZE
+from lambert_tutorial.envs import ACTION_NAMES, VIEW_SIZE
 from lambert_tutorial.figures.plots import stamp
 from lambert_tutorial.tokenizer import LANGUAGE_START, N_VISION
 
@@ -113,13 +113,24 @@ def explorer_view(frame: np.ndarray, view_box: Sequence[int] | None, att: ClsAtt
     return stamp(fig, stamp_text)
 
 
+def step_title(t: int, actions: Sequence[int] | None, probs: np.ndarray | None) -> str:
+    """'step 3: forward (pi 0.91)': what the agent did at the step drawn, and how sure it was."""
+    if actions is None:
+        return f"step {t}"
+    action = int(actions[t])
+    sure = "" if probs is None else f" (pi {float(probs[t, action]):.2f})"
+    return f"step {t}: {ACTION_NAMES[action]}{sure}"
+
+
 def attention_figure(frames: np.ndarray, cls_rows: np.ndarray, words: Sequence[str], layer: int = 1,
                      steps: Sequence[int] | None = None, view_boxes: np.ndarray | None = None,
-                     title: str | None = None, stamp_text: str | None = None) -> Figure:
+                     title: str | None = None, stamp_text: str | None = None, actions: Sequence[int] | None = None,
+                     probs: np.ndarray | None = None) -> Figure:
     """Paper Fig. 6: [CLS] attention of one layer (default the second) at a few steps of an episode.
 
     frames (T, H, W, 3), cls_rows (T, layers, heads, L); one row per step: frame, each head's type map, each
-    head's color map (all maps on one scale), word bars.
+    head's color map (all maps on one scale), word bars. `actions` (T,) and `probs` (T, n_actions): each row is
+    titled with the action taken there and pi of it.
     """
     cls_rows = np.asarray(cls_rows)
     if cls_rows.ndim != 4 or len(cls_rows) != len(frames):
@@ -138,7 +149,8 @@ def attention_figure(frames: np.ndarray, cls_rows: np.ndarray, words: Sequence[s
     axes = _layout(fig, len(steps), len(heads))
     for row, (t, att) in enumerate(zip(steps, atts)):
         box = None if view_boxes is None else view_boxes[t]
-        image = _step_row(axes[row], frames[t], box, att, words, heads, max(vmax, 1e-12), None, f"step {t}")
+        image = _step_row(axes[row], frames[t], box, att, words, heads, max(vmax, 1e-12), None,
+                          step_title(t, actions, probs))
     for row in axes:  # word weights on one scale from step to step, every bar whole
         row[-1].set_ylim(0, 1.05 * max(word_max, 1e-12))
     fig.colorbar(image, ax=axes[:, 1:-1].ravel().tolist(), shrink=0.6, label="attention weight (all maps)", pad=0.01)

@@ -31,7 +31,8 @@ def attention_figures(run: Path, out: Path, stamp_text: str | None = None) -> li
     for name, (env_id, mission) in ATTENTION_CASES.items():
         rec = record_episode(agent, tokenizer, env_id, seed=0, mission=mission, max_steps=ATTENTION_STEPS)
         fig = attention_figure(rec.frames, rec.cls_rows, rec.words, layer=1, view_boxes=rec.view_boxes,
-                               title=f"{mission!r}: [CLS] attention of layer 2", stamp_text=stamp_text)
+                               title=f"{mission!r}: [CLS] attention of layer 2", stamp_text=stamp_text,
+                               actions=rec.actions, probs=rec.probs)
         written.append(save_figure(fig, out / name))
     return written
 
