@@ -136,9 +136,10 @@ def run_tasks(out: Path, tasks: list[Task], jobs: int, progress: bool, desc: str
     threads = max(1, torch.get_num_threads() // jobs)
     work = partial(run_job, preset=PRESET, threads=threads)
     models = sorted({task.job.model for task in tasks})
-    runs = [run_of(out, t).path for t in tasks if run_of(out, t).per_mission_file.exists()]
+    evaluated = {t: run_of(out, t).per_mission_file.exists() for t in tasks}
+    runs = [run_of(out, t).path for t in tasks if evaluated[t]]
     drop_unused_weights(out, tasks, chosen_points(out, models))
-    pending, running, failed = [t for t in tasks if not run_of(out, t).per_mission_file.exists()], {}, {}
+    pending, running, failed = [t for t in tasks if not evaluated[t]], {}, {}
     bar = tqdm(total=len(tasks), initial=len(runs), unit="run", desc=f"{desc} ({jobs} jobs x {threads} threads)",
                disable=not progress)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
