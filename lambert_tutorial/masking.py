@@ -74,3 +74,19 @@ def mask_loss(mlm_logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
                              ignore_index=IGNORE_INDEX, reduction="sum")
     n_candidates = (labels != IGNORE_INDEX).sum()
     return losses / n_candidates.clamp(min=1)
+
+
+MASK_PARTS = ("vision", "words", "color_word")  # what the head predicts: view tokens, mission words, the color word
+
+
+def mask_loss_parts(mlm_logits: torch.Tensor, labels: torch.Tensor, segment_ids: torch.Tensor,
+                    color_word_ids: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    """L_ml's summed cross-entropy and candidate count per kind of candidate, outside the graph (for the log).
+
+    mlm_logits (C, vocab), labels (C,) and segment_ids (C,) of the candidates only. Sums and counts, not means, so
+    that an update can pool them over minibatches that hold few candidates of a kind (a color word in ~1 of 10).
+    """
+    with torch.no_grad():
+        losses = F.cross_entropy(mlm_logits.float(), labels, reduction="none")
+    kinds = {"vision": segment_ids == 0, "words": segment_ids == 1, "color_word": torch.isin(labels, color_word_ids)}
+    return {part: (losses[kinds[part]].sum(), kinds[part].float().sum()) for part in MASK_PARTS}

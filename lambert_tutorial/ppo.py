@@ -10,7 +10,7 @@ from torch import nn
 from lambert_tutorial.agents import Variant, cls_only
 from lambert_tutorial.config import MaskConfig, PPOConfig
 from lambert_tutorial.health import ratio_floor
-from lambert_tutorial.masking import candidate_positions, mask_loss, mask_tokens
+from lambert_tutorial.masking import MASK_PARTS, candidate_positions, mask_loss, mask_loss_parts, mask_tokens
 from lambert_tutorial.rollout import Rollout
 from lambert_tutorial.runtime import autocast
 from lambert_tutorial.tokenizer import Tokenizer
@@ -109,7 +109,12 @@ class PPOUpdate:
         }
         if not self.variant.mask_loss:
             return loss_ppo, terms
-        terms["loss_mask"] = mask_loss(mlm_logits.float(), mb["labels"].gather(1, positions)[valid])  # candidates
+        targets = mb["labels"].gather(1, positions)[valid]  # the candidates' original tokens
+        terms["loss_mask"] = mask_loss(mlm_logits.float(), targets)
+        parts = mask_loss_parts(mlm_logits, targets, tokens.segment_ids.gather(1, positions)[valid],
+                                self.tokenizer.color_word_ids.to(targets.device))
+        for part, (total, count) in parts.items():
+            terms[f"loss_mask_{part}:sum"], terms[f"loss_mask_{part}:count"] = total, count
         return terms["loss_mask"] + loss_ppo, terms  # eq. 4: L = L_ml + L_ppo
 
     def step(self, loss: torch.Tensor, terms: dict[str, torch.Tensor]) -> float:
@@ -132,7 +137,8 @@ class PPOUpdate:
 
     def __call__(self, rollout: Rollout, device: torch.device) -> dict[str, float]:
         """Optimise L for K epochs over minibatches of B; the mean of each term and of the gradient norm before
-        clipping (FloatingPointError if a term is not finite), and the ratio floor measured before the first step."""
+        clipping (FloatingPointError if a term is not finite), L_ml per kind of candidate (masking.MASK_PARTS), and
+        the ratio floor measured before the first step."""
         samples = {k: v.to(device) for k, v in self.samples(rollout).items()}
         floor = ratio_floor(self.agent, self.tokenizer, samples, self.cfg.clip_eps)
         n = len(samples["actions"])
@@ -151,4 +157,9 @@ class PPOUpdate:
                 for k, v in values.items():
                     totals[k] = totals.get(k, 0.0) + v
                 n_steps += 1
-        return {**{k: v / n_steps for k, v in totals.items()}, **floor}
+        means = {k: v / n_steps for k, v in totals.items()}
+        for part in MASK_PARTS:  # L_ml per kind of candidate, pooled over the update's minibatches
+            total, count = means.pop(f"loss_mask_{part}:sum", None), means.pop(f"loss_mask_{part}:count", 0)
+            if count:
+                means[f"loss_mask_{part}"] = total / count
+        return {**means, **floor}

@@ -55,6 +55,7 @@ class Tokenizer:
         self.color_offset = self.type_offset + self.n_types
         self.color_none_id = self.color_offset + self.n_colors
         self.word_offset = self.color_none_id + 1
+        self.color_word_ids = torch.tensor([self.token_to_id[w] for w in words if w in IDX_TO_COLOR.values()])
         self.max_words = max_words
         self.seq_len = 1 + N_VISION + 1 + max_words + 1
         self.language_start = LANGUAGE_START

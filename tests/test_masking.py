@@ -4,7 +4,8 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from lambert_tutorial.masking import IGNORE_INDEX, candidate_positions, candidate_probs, mask_loss, mask_tokens
+from lambert_tutorial.masking import (IGNORE_INDEX, candidate_positions, candidate_probs, mask_loss, mask_loss_parts,
+                                     mask_tokens)
 from lambert_tutorial.tokenizer import N_VISION
 
 Z = 4.0  # tolerance in binomial standard deviations: a correct implementation fails ~1 in 16,000 checks
@@ -106,6 +107,25 @@ def test_mask_loss_is_mean_cross_entropy_over_candidates_and_zero_without_any():
     assert none.item() == 0.0
     none.backward()  # still differentiable, and the gradient is zero rather than NaN
     assert torch.equal(logits.grad, torch.zeros_like(logits))
+
+
+def test_mask_loss_parts_split_the_candidates_into_vision_words_and_the_color_word(tokenizer):
+    torch.manual_seed(0)
+    red, door, vision = tokenizer.token_to_id["red"], tokenizer.token_to_id["door"], tokenizer.token_to_id["type:key"]
+    labels = torch.tensor([vision, vision, red, door, red])
+    segments = torch.tensor([0, 0, 1, 1, 1])
+    logits = torch.randn(5, tokenizer.vocab_size)
+    each = F.cross_entropy(logits, labels, reduction="none")
+    parts = mask_loss_parts(logits, labels, segments, tokenizer.color_word_ids)
+    torch.testing.assert_close(parts["vision"][0], each[:2].sum())
+    torch.testing.assert_close(parts["words"][0], each[2:].sum())
+    torch.testing.assert_close(parts["color_word"][0], each[2] + each[4])
+    assert [parts[p][1].item() for p in ("vision", "words", "color_word")] == [2, 3, 2]
+    # the split adds up to L_ml: vision and words pool to the mean over all candidates
+    total = (parts["vision"][0] + parts["words"][0]) / (parts["vision"][1] + parts["words"][1])
+    torch.testing.assert_close(total, mask_loss(logits, labels))
+    assert sorted(tokenizer.vocab[i] for i in tokenizer.color_word_ids) == sorted(
+        ["blue", "green", "grey", "purple", "red", "yellow"])
 
 
 def test_candidate_positions_list_each_rows_candidates_in_order_then_padding():

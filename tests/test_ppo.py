@@ -70,6 +70,36 @@ def one_step_gradients(model: str, rollout):
     return agent, samples, loss, terms
 
 
+def test_an_update_logs_the_mask_loss_of_each_kind_of_candidate_pooled_over_its_minibatches(rollout):
+    tokenizer = Tokenizer()
+    cfg = quick("multitask", "lambert")
+    torch.manual_seed(1)
+    agent = make_agent(cfg.model, tokenizer)
+    update = PPOUpdate(agent, tokenizer, MODELS["lambert"].variant, cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
+    seen = {"vision": [0.0, 0], "words": [0.0, 0], "color_word": [0.0, 0]}
+    real = update.minibatch_loss
+
+    def minibatch_loss(mb):
+        loss, terms = real(mb)
+        for part, totals in seen.items():
+            totals[0] += terms[f"loss_mask_{part}:sum"].item()
+            totals[1] += terms[f"loss_mask_{part}:count"].item()
+        return loss, terms
+
+    update.minibatch_loss = minibatch_loss
+    row = update(rollout, torch.device("cpu"))
+    assert not any(":" in k for k in row)  # the sums and counts are folded into one mean per kind
+    for part, (total, count) in seen.items():
+        assert count > 0
+        assert row[f"loss_mask_{part}"] == pytest.approx(total / count)
+    assert seen["color_word"][1] < seen["words"][1]  # the color word is one of the mission words
+    for model in ("lambert-noml", "cnn-gru"):  # no mask loss, no split
+        cfg = quick("multitask", model)
+        other = PPOUpdate(make_agent(cfg.model, tokenizer), tokenizer, MODELS[model].variant, cfg.ppo, cfg.mask,
+                          torch.Generator().manual_seed(0))
+        assert not any(k.startswith("loss_mask") for k in other(rollout, torch.device("cpu")))
+
+
 def test_lambert_loss_is_mask_loss_plus_ppo_loss_and_trains_the_mlm_head(rollout):
     agent, samples, loss, terms = one_step_gradients("lambert", rollout)
     torch.testing.assert_close(loss, terms["loss_mask"] + terms["loss_ppo"])
@@ -113,8 +143,8 @@ def test_update_runs_k_epochs_and_reports_finite_terms(rollout):
     before = [p.detach().clone() for p in agent.parameters()]
     update = PPOUpdate(agent, tokenizer, MODELS["lambert"].variant, cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
     terms = update(rollout, torch.device("cpu"))
-    assert set(terms) == {"loss_ppo", "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac", "grad_norm",
-                          "kl_floor", "clip_frac_floor"}
+    assert set(terms) == {"loss_ppo", "loss_mask", "loss_mask_vision", "loss_mask_words", "loss_mask_color_word",
+                          "entropy", "value_loss", "approx_kl", "clip_frac", "grad_norm", "kl_floor", "clip_frac_floor"}
     assert all(math.isfinite(v) for v in terms.values())
     # 64 samples, minibatch 32, 2 epochs: 4 optimiser steps
     assert update.optimizer.state[next(agent.parameters())]["step"].item() == 4

@@ -19,6 +19,7 @@ from lambert_tutorial.config import GRAD_CLIPS, TIME_LIMITS, VALUE_HEADS, Experi
 from lambert_tutorial.envs import Episode, env_missions, make_vector_env, task_name
 from lambert_tutorial.evaluate import reading_probe
 from lambert_tutorial.health import HEALTH_COLUMNS, representation_health
+from lambert_tutorial.masking import MASK_PARTS
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.runs.directory import RunDir, config_differences
@@ -33,7 +34,8 @@ from lambert_tutorial.runtime import (resolve_device, resolve_precision, seed_ev
 from lambert_tutorial.tokenizer import Tokenizer
 
 BASE_COLUMNS = ("update", "step", "return_mean", "return_std", "episodes", "fps", "wall_s", "rollout_s", "update_s",
-                "loss_ppo", "loss_mask", "entropy", "value_loss", "approx_kl", "clip_frac", "grad_norm")
+                "loss_ppo", "loss_mask", *(f"loss_mask_{part}" for part in MASK_PARTS), "entropy", "value_loss",
+                "approx_kl", "clip_frac", "grad_norm")
 
 
 def log_columns(cfg: ExperimentConfig) -> list[str]:
