@@ -4,18 +4,24 @@ from __future__ import annotations
 
 import atexit
 import math
+import multiprocessing
 import os
 import shutil
 import tempfile
 import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
 from lambert_tutorial.agents import MODEL_NAMES, MODELS
-from lambert_tutorial.config import preset_config
+from lambert_tutorial.analysis.curves import gap_curve
+from lambert_tutorial.config import ExperimentConfig, apply_override, preset_config
 from lambert_tutorial.envs import task_name
+from lambert_tutorial.figures.plots import below
 from lambert_tutorial.runs.directory import RunDir
-from lambert_tutorial.runs.train import train
+from lambert_tutorial.runs.train import check_config, train
+from lambert_tutorial.tokenizer import Tokenizer
 
 REPO = Path(__file__).resolve().parents[1]  # the repository root of a source checkout
 SHIPPED = REPO / "results" / "small"  # the runs this project trained and ships
@@ -91,53 +97,110 @@ def always_trains(params: Parameters, preset: str) -> Parameters:
                       runs=_temporary_directory("lambert-live-"))
 
 
+def _live_config(params: Parameters, setting: str, model: str, seed: int, env: str | None, steps: int | None,
+                 overrides: Sequence[str]) -> ExperimentConfig:
+    """The preset's config of one live run, with its task, steps and `--set` overrides replaced."""
+    cfg = preset_config(params.preset, setting, model, seed)
+    if env is not None:
+        setattr(cfg.envs, setting, (env,))
+    if steps is not None:
+        cfg.total_steps = steps
+    for assignment in overrides:
+        apply_override(cfg, assignment)
+    return cfg
+
+
+def _train_in_worker(cfg: ExperimentConfig, out: Path, threads: int) -> Path:
+    """One live run in a worker process, with its share of the cores."""
+    import torch
+
+    torch.set_num_threads(threads)
+    return train(cfg, out, progress=False)
+
+
+class LivePlot:
+    """One return curve per run and, with `gap_task`, the reading probe's gap on that task (the return under the
+    true mission minus under another of the scene), redrawn from the runs' logs."""
+
+    def __init__(self, runs: dict[str, tuple[RunDir, str]], title: str, target: float | None,
+                 gap_task: str | None):
+        from IPython.display import display
+        from matplotlib.figure import Figure
+
+        from lambert_tutorial.figures.plots import thousands
+
+        self.runs, self.gap_task = runs, gap_task
+        panels = 2 if gap_task else 1
+        self.fig = Figure(figsize=(7 * panels, 3.8), layout="constrained")
+        self.axes = self.fig.subplots(1, panels, squeeze=False)[0]
+        self.axes[0].set(xlabel="env steps", ylabel="mean return", ylim=(0, 1), title=f"{title}: live")
+        if target is not None:
+            self.axes[0].axhline(target, color="0.4", linestyle="--", linewidth=1, label=f"target {target:g}")
+        if gap_task:
+            self.axes[1].set(xlabel="env steps", ylabel="gap: true - other mission", ylim=(-0.3, 1),
+                             title=f"{title}: does it read its mission?")
+            self.axes[1].axhline(0, color="0.4", linewidth=0.8)
+        for ax in self.axes:
+            ax.xaxis.set_major_formatter(thousands)
+        self.lines = {label: [ax.plot([], [], color=color, label=label)[0] for ax in self.axes]
+                      for label, (_, color) in runs.items()}
+        handle = display(self.fig, display_id=True)  # None outside IPython: a script just trains
+        self.show = handle.update if handle is not None else lambda fig: None
+
+    def refresh(self, _row=None) -> None:
+        """Redraw every run from what its log holds now."""
+        for label, (run, _) in self.runs.items():
+            if not run.log_file.exists():
+                continue
+            curves = [run.curve()] + ([gap_curve(run.path, self.gap_task)] if self.gap_task else [])
+            for line, (steps, values) in zip(self.lines[label], curves):
+                line.set_data(steps, values)
+        for ax in self.axes:
+            ax.relim()
+            ax.autoscale_view(scalex=True, scaley=False)
+        self.show(self.fig)
+
+    def finish(self, title: str) -> None:
+        self.axes[0].set_title(title)
+        for ax in self.axes:
+            below(ax)
+        self.refresh()
+
+
 def train_live(params: Parameters, setting: str, models=MODEL_NAMES, env: str | None = None, steps: int | None = None,
-               target: float | None = None):
+               target: float | None = None, overrides: Sequence[str] = (), jobs: int = 1, gap: bool = False):
     """Train (or resume, or skip if finished) each run, redrawing one return curve per run after every update.
 
-    `env` and `steps` replace the setting's tasks and the preset's env steps (as `train --env` and `--steps` do);
-    `target` draws a return level to reach, dashed. The final title gives the wall time of the whole call.
+    `env`, `steps` and `overrides` (`section.field=value`) change the preset's tasks, env steps and other values,
+    as `train --env`, `--steps` and `--set` do; `target` draws a return level to reach, dashed; `gap` adds a panel
+    with the reading probe's gap on the task. `jobs` > 1 trains that many runs at once in worker processes, with
+    1/jobs of the cores each. The final title gives the wall time of the whole call.
     """
-    from IPython.display import display
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import FuncFormatter
-
-    from lambert_tutorial.figures.plots import below, thousands
-
-    fig = Figure(figsize=(7, 3.8), layout="constrained")
-    ax = fig.add_subplot()
+    configs = {(model, seed): _live_config(params, setting, model, seed, env, steps, overrides)
+               for model in models for seed in params.seeds}
+    tokenizer = Tokenizer()
+    for cfg in configs.values():
+        check_config(cfg, tokenizer)  # a bad value is refused before any run starts
     title = f"{setting}, {task_name(env)}" if env else setting
-    ax.set(xlabel="env steps", ylabel="mean return", ylim=(0, 1), title=f"{title}: live")
-    ax.xaxis.set_major_formatter(FuncFormatter(thousands))
-    if target is not None:
-        ax.axhline(target, color="0.4", linestyle="--", linewidth=1, label=f"target {target:g}")
-    handle = display(fig, display_id=True)  # None outside IPython: a script just trains
-    show = handle.update if handle is not None else lambda fig: None
+    gap_task = task_name(next(iter(configs.values())).env_ids[0]) if gap else None
+    plot = LivePlot({f"{MODELS[model].label}, seed {seed}": (RunDir.of(params.runs, setting, model, seed),
+                                                            MODELS[model].color) for model, seed in configs},
+                    title, target, gap_task)
     start = time.perf_counter()
-    for model in models:
-        for seed in params.seeds:
-            line, = ax.plot([], [], color=MODELS[model].color, label=f"{MODELS[model].label}, seed {seed}")
-            xs, ys = [], []
-
-            def redraw(row, line=line, xs=xs, ys=ys):
-                if "return_mean" in row:
-                    xs.append(row["step"])
-                    ys.append(row["return_mean"])
-                    line.set_data(xs, ys)
-                    ax.relim()
-                    ax.autoscale_view(scalex=True, scaley=False)
-                    show(fig)
-
-            cfg = preset_config(params.preset, setting, model, seed)
-            if env is not None:
-                setattr(cfg.envs, setting, (env,))
-            if steps is not None:
-                cfg.total_steps = steps
-            train(cfg, params.runs, progress=False, on_update=redraw)
-    ax.set_title(f"{title}: done in {time.perf_counter() - start:.0f} s")
-    below(ax)
-    show(fig)
-    return fig
+    if jobs == 1:
+        for cfg in configs.values():
+            train(cfg, params.runs, progress=False, on_update=plot.refresh)
+    else:
+        threads = max(1, (os.cpu_count() or 1) // jobs)
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(_train_in_worker, cfg, params.runs, threads) for cfg in configs.values()]
+            while not all(f.done() for f in futures):
+                wait(futures, timeout=2.0)
+                plot.refresh()
+            for future in futures:
+                future.result()  # a failed run raises here, once the others have finished
+    plot.finish(f"{title}: done in {time.perf_counter() - start:.0f} s")
+    return plot.fig
 
 
 def runs_are_complete(params: Parameters, setting: str, models=MODEL_NAMES) -> bool:

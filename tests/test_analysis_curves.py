@@ -2,7 +2,9 @@
 
 import numpy as np
 
-from lambert_tutorial.analysis.curves import first_step_reaching, load_curves, smoothed_curve
+import pytest
+
+from lambert_tutorial.analysis.curves import first_step_reaching, gap_curve, load_curves, smoothed_curve
 from lambert_tutorial.cli.parser import main
 from lambert_tutorial.runs.directory import RunDir
 from lambert_tutorial.runs.log import RunLog
@@ -48,3 +50,17 @@ def test_summarize_prints_the_first_step_at_the_level(tmp_path, capsys):
     assert main(["summarize", "--run", str(run), "--level", "0.5", "--window", "1"]) == 0
     out = capsys.readouterr().out
     assert "first reaches 0.5: step 200" in out and "step        400: 0.900" in out
+
+
+def test_the_gap_curve_is_the_true_missions_probe_minus_the_counterfactual_ones_where_both_probed(tmp_path):
+    run = tmp_path / "run"
+    columns = ["update", "step", "eval_return/GoToDoor-5x5", "cf_return/GoToDoor-5x5"]
+    log = RunLog(run / "log.csv", columns)
+    for i, probe in enumerate([None, (0.3, 0.2), None, (0.9, 0.1)], start=1):
+        log.append({"update": i, "step": 10 * i, **({} if probe is None else dict(zip(columns[2:], probe)))})
+    steps, gap = gap_curve(run, "GoToDoor-5x5")
+    np.testing.assert_array_equal(steps, [20, 40])
+    np.testing.assert_allclose(gap, [0.1, 0.8])
+    log.append({"update": 5, "step": 50, "eval_return/GoToDoor-5x5": 0.5})  # a probe without its counterpart
+    with pytest.raises(ValueError, match="different steps"):
+        gap_curve(run, "GoToDoor-5x5")

@@ -67,6 +67,23 @@ def test_train_live_takes_the_task_and_steps_draws_the_target_and_every_point(mo
     assert fig.axes[0].get_title().startswith("scratch, GoToDoor-5x5: done in")
 
 
+def test_train_live_trains_runs_side_by_side_with_overrides_and_draws_each_return_and_gap(monkeypatch):
+    monkeypatch.setenv("LAMBERT_QUICK", "1")
+    live = always_trains(parameters(), "small")
+    fig = train_live(live, "scratch", models=("lambert", "lambert-noml"), overrides=("ppo.epochs=1",), jobs=2,
+                     gap=True)
+    returns, gaps = fig.axes
+    assert gaps.get_ylabel().startswith("gap")
+    for model, line, gap_line in zip(("lambert", "lambert-noml"), returns.get_lines(), gaps.get_lines()[1:]):
+        run = RunDir.of(live.runs, "scratch", model, 0)
+        assert run.read_config()["ppo"]["epochs"] == 1 and run.is_finished()
+        assert list(line.get_xdata()) == list(run.curve()[0])
+        true, false = run.curve("eval_return/GoToObject-6x6-N2")[1], run.curve("cf_return/GoToObject-6x6-N2")[1]
+        assert list(gap_line.get_ydata()) == list(true - false) and len(true) > 0
+    with pytest.raises(ValueError, match="ppo.epochs"):  # refused before any run starts
+        train_live(always_trains(parameters(), "small"), "scratch", overrides=("ppo.epochs=many",))
+
+
 def test_finished_run_names_only_a_run_trained_to_its_end(tmp_path):
     run = RunDir.of(tmp_path, "multitask", "lambert", 0)
     assert finished_run(tmp_path, "multitask", "lambert") is None  # nothing there

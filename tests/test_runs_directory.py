@@ -63,3 +63,11 @@ def test_the_file_names_of_a_run_live_in_run_dir_alone():
             continue
         text = module.read_text()
         assert not [n for n in names if f'"{n}"' in text or f"'{n}'" in text], module
+
+
+def test_the_log_of_a_live_run_reads_without_the_row_it_is_still_writing(tmp_path):
+    run = RunDir(tmp_path)
+    run.log_file.write_text("update,step,return_mean\n1,100,0.25\n2,200,0.5", encoding="utf-8")  # row 2 is torn
+    assert [r["update"] for r in run.log_rows()] == ["1"]
+    steps, returns = run.curve()
+    assert steps.tolist() == [100.0] and returns.tolist() == [0.25]

@@ -243,13 +243,18 @@ def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
 CLAIMS = (scratch_claim, multitask_claim, per_instruction_claim, transfer_claim, attention_claims, reading_claim)
 
 
-def claims_table(root: Path) -> list[str]:
-    """The markdown table of every claim against the runs under `root`."""
+def all_claims(root: Path) -> list[Claim]:
+    """Every claim judged against the runs under `root`, in the table's order."""
     if not Path(root).is_dir():
         raise FileNotFoundError(f"runs directory {root} does not exist")
-    lines = ["| claim (paper) | ours | verdict | rule |", "|---|---|---|---|"]
+    found = []
     for make in CLAIMS:
         made = make(Path(root))
-        for c in made if isinstance(made, list) else [made]:
-            lines.append(f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.rule} |")
-    return lines
+        found += made if isinstance(made, list) else [made]
+    return found
+
+
+def claims_table(root: Path) -> list[str]:
+    """The markdown table of every claim against the runs under `root`."""
+    lines = ["| claim (paper) | ours | verdict | rule |", "|---|---|---|---|"]
+    return lines + [f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.rule} |" for c in all_claims(root)]

@@ -62,3 +62,13 @@ def first_step_reaching(run: Path, level: float, window: int = 5) -> float | Non
     steps, smooth = smoothed_curve(run, window)
     reached = np.flatnonzero(smooth >= level)
     return float(steps[reached[0]]) if len(reached) else None
+
+
+def gap_curve(run: Path, task: str) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, the reading probe's gap) of one run on `task` (a task name, e.g. 'GoToDoor-5x5'): the return under
+    the true mission minus under a counterfactual one, at each update that probed."""
+    steps, true = RunDir(run).curve(f"eval_return/{task}")
+    cf_steps, false = RunDir(run).curve(f"cf_return/{task}")
+    if not np.array_equal(steps, cf_steps):
+        raise ValueError(f"{run}: the true and counterfactual probes of {task} were logged at different steps")
+    return steps, true - false

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 from pathlib import Path
@@ -14,6 +13,7 @@ import torch
 from lambert_tutorial.agents import make_agent
 from lambert_tutorial.config import ExperimentConfig, from_dict
 from lambert_tutorial.runs.files import load_checkpoint, save_checkpoint, write_json
+from lambert_tutorial.runs.log import complete_rows
 from lambert_tutorial.tokenizer import Tokenizer
 
 
@@ -161,9 +161,8 @@ class RunDir:
 
     # --- what it wrote ---
     def log_rows(self) -> list[dict[str, str]]:
-        """log.csv's rows as dicts of strings."""
-        with open(self.log_file, newline="", encoding="utf-8") as f:
-            return list(csv.DictReader(f))
+        """log.csv's complete rows as dicts of strings (not a row that a live run is still writing)."""
+        return complete_rows(self.log_file)
 
     def curve(self, column: str = "return_mean") -> tuple[np.ndarray, np.ndarray]:
         """(env steps, `column`) of log.csv: by default the mean return; updates where the column is empty (no

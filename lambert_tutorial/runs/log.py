@@ -10,6 +10,14 @@ from typing import Mapping, Sequence
 from lambert_tutorial.runs.files import atomic_write
 
 
+def complete_rows(path: Path) -> list[dict[str, str]]:
+    """The complete rows of a log.csv as dicts of strings: a torn last line (a row a live run is still writing,
+    or one a kill cut short: no trailing newline yet) is left out."""
+    text = Path(path).read_text(encoding="utf-8") if Path(path).exists() else ""
+    text = text if text.endswith("\n") else text[: text.rfind("\n") + 1]
+    return list(csv.DictReader(io.StringIO(text, newline="")))
+
+
 class RunLog:
     """Append-only CSV log of training updates that survives kills and resumes."""
 
@@ -41,11 +49,6 @@ class RunLog:
         with open(self.path, newline="", encoding="utf-8") as f:
             return next(csv.reader(f), None)
 
-    def _complete_text(self) -> str:
-        """File contents without a torn last line (one with no trailing newline)."""
-        text = self.path.read_text(encoding="utf-8") if self.path.exists() else ""
-        return text if text.endswith("\n") else text[: text.rfind("\n") + 1]
-
     def append(self, row: Mapping[str, float | int | str]) -> None:
         """Write one row (missing columns empty) and flush it to the OS."""
         unknown = [k for k in row if k not in self.columns]
@@ -63,7 +66,7 @@ class RunLog:
 
     def rows(self) -> list[dict[str, str]]:
         """All complete rows as dicts of strings (a torn last line is ignored)."""
-        return list(csv.DictReader(io.StringIO(self._complete_text(), newline="")))
+        return complete_rows(self.path)
 
     def truncate(self, after_update: int) -> None:
         """Atomically keep only rows with update <= after_update (and drop a torn last line)."""
