@@ -132,7 +132,7 @@ class LivePlot:
         self.runs, self.gap_task = runs, gap_task
         panels = 2 if gap_task else 1
         self.fig = Figure(figsize=(7 * panels, 3.8), layout="constrained")
-        self.axes = self.fig.subplots(1, panels, squeeze=False)[0]
+        self.axes = self.fig.subplots(1, panels, squeeze=False, sharex=True)[0]  # one x range: read side by side
         self.axes[0].set(xlabel="env steps", ylabel="mean return", ylim=(0, 1), title=f"{title}: live")
         if target is not None:
             self.axes[0].axhline(target, color="0.4", linestyle="--", linewidth=1, label=f"target {target:g}")

@@ -73,7 +73,7 @@ def test_train_live_trains_runs_side_by_side_with_overrides_and_draws_each_retur
     fig = train_live(live, "scratch", models=("lambert", "lambert-noml"), overrides=("ppo.epochs=1",), jobs=2,
                      gap=True)
     returns, gaps = fig.axes
-    assert gaps.get_ylabel().startswith("gap")
+    assert gaps.get_ylabel().startswith("gap") and returns.get_xlim() == gaps.get_xlim()
     for model, line, gap_line in zip(("lambert", "lambert-noml"), returns.get_lines(), gaps.get_lines()[1:]):
         run = RunDir.of(live.runs, "scratch", model, 0)
         assert run.read_config()["ppo"]["epochs"] == 1 and run.is_finished()
