@@ -21,7 +21,7 @@ from lambert_tutorial.runs.sweep import sweep
 
 # Ray binds a machine's network address unless told it is alone: loopback only, set before ray is first imported
 os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
-SWEEP = dict(seeds=(0,), models=("cnn-gru",))  # multitask, transfer, scratch: the dependency and every setting
+SWEEP = dict(seeds=(0,), models=("cnn-gru",), settings=("multitask", "transfer"))  # transfer waits for multitask
 THREADS = 1  # each Ray task's CPUs, and so its torch threads; the local runs use the same
 
 
@@ -128,12 +128,12 @@ def test_a_run_whose_worker_dies_is_retried_and_ends_as_if_never_stopped(ray_hea
             died.touch()
             os._exit(1)  # the worker is gone mid-run, holding the run's lock
 
-    (run,) = ray_sweep("quick", tmp_path / "runs", address=ray_head, settings=("scratch",), cpus=THREADS,
-                       progress=False, on_update=die_once_after_the_first_checkpoint, **SWEEP)
+    (run,) = ray_sweep("quick", tmp_path / "runs", address=ray_head, cpus=THREADS, progress=False,
+                       on_update=die_once_after_the_first_checkpoint, **{**SWEEP, "settings": ("multitask",)})
     assert died.exists()
     stretches = json.loads((run / "history.json").read_text())["stretches"]
     assert [(s["from_step"], s["to_step"]) for s in stretches] == [(0, 64), (64, 128)]  # resumed, not started anew
-    assert_same_final_state(run, local_runs[2])
+    assert_same_final_state(run, local_runs[0])  # the multitask run
 
 
 def test_ray_refused_in_one_line_where_it_is_not_installed(monkeypatch, tmp_path, capsys):
