@@ -16,10 +16,11 @@ from pathlib import Path
 
 from lambert_tutorial.agents import MODEL_NAMES, MODELS
 from lambert_tutorial.analysis.curves import gap_curve
-from lambert_tutorial.config import ExperimentConfig, apply_override, preset_config
+from lambert_tutorial.config import ExperimentConfig, preset_config
 from lambert_tutorial.envs import task_name
 from lambert_tutorial.figures.plots import below
 from lambert_tutorial.runs.directory import RunDir
+from lambert_tutorial.runs.sweep import Job, job_config
 from lambert_tutorial.runs.train import check_config, train
 from lambert_tutorial.tokenizer import Tokenizer
 
@@ -99,14 +100,13 @@ def always_trains(params: Parameters, preset: str) -> Parameters:
 
 def _live_config(params: Parameters, setting: str, model: str, seed: int, env: str | None, steps: int | None,
                  overrides: Sequence[str]) -> ExperimentConfig:
-    """The preset's config of one live run, with its task, steps and `--set` overrides replaced."""
-    cfg = preset_config(params.preset, setting, model, seed)
+    """The preset's config of one live run: a sweep job's (the `--set` overrides applied), its task and steps
+    replaced."""
+    cfg = job_config(params.preset, Job(setting, model, seed), tuple(overrides))
     if env is not None:
         setattr(cfg.envs, setting, (env,))
     if steps is not None:
         cfg.total_steps = steps
-    for assignment in overrides:
-        apply_override(cfg, assignment)
     return cfg
 
 
