@@ -162,7 +162,9 @@ def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
         setting, model, seed, "quick", total_steps=128,
         rollout=RolloutConfig(n_envs=4, n_steps=16),  # tiny, so that every CLI path runs in the test suite
         ppo=PPOConfig(epochs=2, minibatch_size=32),  # 2 epochs x 2 minibatches: still exercises the update loop
-        probe=ProbeConfig(every=1, episodes=4),  # every update, so that the tests see the probe columns filled
+        # on the second update, so that the tests see the probe columns filled; an untrained agent plays to the
+        # time limit, so a probe every update would take a third of a quick lamBERT run's time
+        probe=ProbeConfig(every=2, episodes=4),
     )
 
 

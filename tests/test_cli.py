@@ -119,7 +119,8 @@ def test_a_row_logged_after_the_last_checkpoint_is_not_duplicated(tmp_path):
 
 
 def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
-    assert main(["reproduce", "--preset", "quick", "--out", str(tmp_path), "--seeds", "0", "--episodes", "8"]) == 0
+    assert main(["reproduce", "--preset", "quick", "--out", str(tmp_path), "--seeds", "0", "--episodes", "8",
+                 "--jobs", "1"]) == 0  # in this process: the suite's workers already use every core
     for setting in ("scratch", "multitask", "transfer"):
         for model in ("lambert", "lambert-noml", "cnn-gru"):
             assert (tmp_path / setting / model / "seed0" / "checkpoint.pt").exists()
@@ -137,15 +138,17 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert main(["evaluate", "--run", str(run), "--episodes", "4"]) == 0
     assert "'go to the'" in capsys.readouterr().out
     assert json.loads((run / "per_mission.json").read_text())["per_task"].keys() == {"GoToObject-6x6-N2"}
-    still_training = tmp_path / "multitask" / "lambert-noml" / "seed0"
+    partial = tmp_path / "partial"  # the scratch runs alone, one of them still training: no attention figures
+    shutil.copytree(tmp_path / "scratch", partial / "scratch")
+    still_training = partial / "scratch" / "lambert-noml" / "seed0"
     save_checkpoint(still_training / "checkpoint.pt",
                     load_checkpoint(still_training / "checkpoint.pt") | {"complete": False})
     capsys.readouterr()
-    assert main(["figures", "--runs", str(tmp_path), "--out", str(tmp_path / "again")]) == 0
+    assert main(["figures", "--runs", str(partial), "--out", str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "reward_curves.png").exists()
-    assert "left out 1 unfinished run(s) from the curves: multitask/lambert-noml/seed0" in capsys.readouterr().out
-    assert "lambert-noml" not in load_curves(tmp_path, finished_only=True)["multitask"]
-    assert "lambert-noml" in load_curves(tmp_path)["multitask"]
+    assert "left out 1 unfinished run(s) from the curves: scratch/lambert-noml/seed0" in capsys.readouterr().out
+    assert "lambert-noml" not in load_curves(partial, finished_only=True)["scratch"]
+    assert "lambert-noml" in load_curves(partial)["scratch"]
     context = figure_context(tmp_path)  # the chance levels those figures drew: one per task, measured
     multitask = [context.task_chance[task] for task in ("Fetch-5x5-N2", "GoToDoor-5x5")]
     assert set(context.task_chance) == {"GoToObject-6x6-N2", "Fetch-5x5-N2", "GoToDoor-5x5"}
@@ -160,7 +163,8 @@ def test_set_changes_any_config_field_and_config_json_records_it(tmp_path):
     config = json.loads((tmp_path / "scratch" / "lambert" / "seed0" / "config.json").read_text())
     assert config["ppo"]["lr"] == 1e-3 and config["model"]["bert"]["pre_ln"] is True and config["mask"]["rate"] == 0.05
     rows = read_log(tmp_path / "scratch" / "lambert" / "seed0")
-    assert all(r["eval_return/GoToObject-6x6-N2"] != "" and r["cf_return/GoToObject-6x6-N2"] != "" for r in rows)
+    probed = [r["eval_return/GoToObject-6x6-N2"] != "" and r["cf_return/GoToObject-6x6-N2"] != "" for r in rows]
+    assert probed == [False, True]  # the quick preset probes every second update
 
 
 def test_transfer_without_its_multitask_run_names_the_missing_path(tmp_path, capsys):
