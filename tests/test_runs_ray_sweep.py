@@ -35,9 +35,9 @@ def free_port() -> int:
 # for a raylet to start, a worker to register and a health check to answer failed there once. Ray starts its workers
 # at nice 15: beside training runs they would get a few percent of a core, and two tiny runs take minutes.
 HEAD_START_S = 300
-SLOW_MACHINE = {"RAY_worker_niceness": "0", "RAY_raylet_start_wait_time_s": "300", "RAY_worker_register_timeout_seconds": "300",
-                "RAY_agent_register_timeout_ms": "300000", "RAY_health_check_timeout_ms": "60000",
-                "RAY_health_check_failure_threshold": "20"}
+SLOW_MACHINE = {"RAY_worker_niceness": "0", "RAY_raylet_start_wait_time_s": "300",
+                "RAY_worker_register_timeout_seconds": "300", "RAY_agent_register_timeout_ms": "300000",
+                "RAY_health_check_timeout_ms": "60000", "RAY_health_check_failure_threshold": "20"}
 
 
 @pytest.fixture(scope="module")
