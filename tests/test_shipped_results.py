@@ -72,3 +72,12 @@ def test_a_shipped_run_evaluated_again_gives_back_its_per_mission_figures(tmp_pa
     assert word["observations"] == shipped_word["observations"]
     for key in ("policy_tv", "cls_attention_by_layer"):
         assert word[key] == pytest.approx(shipped_word[key], rel=1e-4), key
+
+
+def test_the_tuning_table_in_docs_is_what_tune_report_only_prints_for_the_shipped_tuning_runs():
+    from lambert_tutorial.runs.tuning import report
+
+    repo = Path(__file__).resolve().parents[1]
+    doc = (repo / "docs" / "ablations.md").read_text()
+    shown = doc.split("<!-- tuning table -->\n", 1)[1].split("\n\nSo far:", 1)[0].splitlines()
+    assert shown == report(repo / "results" / "tuning")
