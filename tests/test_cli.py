@@ -149,6 +149,17 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert "left out 1 unfinished run(s) from the curves: scratch/lambert-noml/seed0" in capsys.readouterr().out
     assert "lambert-noml" not in load_curves(partial, finished_only=True)["scratch"]
     assert "lambert-noml" in load_curves(partial)["scratch"]
+    capsys.readouterr()
+    assert main(["tables", "--runs", str(tmp_path)]) == 0
+    shown = capsys.readouterr().out.split("\n\n")
+    assert [t.splitlines()[0] for t in shown] == [f"<!-- table {n} -->" for n in (
+        "multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer")]
+    cnn = per_mission["per_task"]["Fetch-5x5-N2"]  # each figure as per_mission.json has it
+    assert f"| 0 | {cnn['mean']:.2f} | {cnn['counterfactual']:.2f} | {cnn['gap']:+.2f} |" in shown[2]
+    assert main(["tables", "--runs", str(partial)]) == 0  # the run still training is left out
+    rows = capsys.readouterr().out.splitlines()
+    assert rows[0] == "<!-- table scratch -->" and [r.split(" | ")[0] for r in rows[3:]] == ["| lamBERT (prop.)",
+                                                                                              "| CNN+GRU"]
     context = figure_context(tmp_path)  # the chance levels those figures drew: one per task, measured
     multitask = [context.task_chance[task] for task in ("Fetch-5x5-N2", "GoToDoor-5x5")]
     assert set(context.task_chance) == {"GoToObject-6x6-N2", "Fetch-5x5-N2", "GoToDoor-5x5"}

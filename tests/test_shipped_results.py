@@ -81,3 +81,14 @@ def test_the_tuning_table_in_docs_is_what_tune_report_only_prints_for_the_shippe
     doc = (repo / "docs" / "ablations.md").read_text()
     shown = doc.split("<!-- tuning table -->\n", 1)[1].split("\n\nSo far:", 1)[0].splitlines()
     assert shown == report(repo / "results" / "tuning")
+
+
+def test_the_readmes_result_tables_are_what_tables_prints_for_the_shipped_runs():
+    from lambert_tutorial.analysis.tables import result_tables
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    tables = result_tables(SHIPPED)
+    assert list(tables) == ["multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer"]
+    assert readme.count("<!-- table ") == len(tables)
+    for name, lines in tables.items():
+        assert readme.split(f"<!-- table {name} -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == lines, name

@@ -84,7 +84,8 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
 
 def command(commands, name: str, summary: str, example: str, func) -> argparse.ArgumentParser:
     """A subcommand whose --help has a description, an example and the defaults."""
-    p = commands.add_parser(name, help=summary, description=summary[0].upper() + summary[1:] + ".",
+    # argparse %-formats a help string, not a description
+    p = commands.add_parser(name, help=summary.replace("%", "%%"), description=summary[0].upper() + summary[1:] + ".",
                             epilog=f"example:\n  {example}", formatter_class=HelpFormatter)
     p.set_defaults(func=func)
     return p

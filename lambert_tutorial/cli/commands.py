@@ -149,6 +149,16 @@ def cmd_claims(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tables(args: argparse.Namespace) -> int:
+    from lambert_tutorial.analysis.tables import result_tables
+
+    tables = result_tables(args.runs)
+    if not tables:
+        print(f"{args.runs}: no finished, evaluated run of a sweep's settings yet")
+    print("\n\n".join(f"<!-- table {name} -->\n" + "\n".join(lines) for name, lines in tables.items()))
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from lambert_tutorial.bench.stages import run_bench
 

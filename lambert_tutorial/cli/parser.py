@@ -14,7 +14,8 @@ from lambert_tutorial.cli.args import (Parser, add_common, command, env_id, exis
                                        non_negative_float, positive_int, writable_dir)
 from lambert_tutorial.cli.commands import (EVAL_EPISODES, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare,
                                            cmd_demo, cmd_evaluate, cmd_figures, cmd_health, cmd_reproduce,
-                                           cmd_summarize, cmd_train, cmd_tune, cmd_visualize)
+                                           cmd_summarize, cmd_tables, cmd_train, cmd_tune,
+                                           cmd_visualize)
 from lambert_tutorial.config import PRESETS, SETTINGS
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT
 from lambert_tutorial.runtime import ENV_PROCESS_CHOICES, PRECISIONS
@@ -117,8 +118,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baseline", type=existing_dir, help="the run the others are compared to; default: the first")
     p.add_argument("--last", type=positive_int, default=3, help="updates averaged for the return")
 
-    p = command(commands, "claims", "the paper's claims against the runs of a sweep: our numbers (mean ± 0.5σ over "
-                "seeds) and a verdict by a stated rule", "lambert-tutorial claims --runs results/small", cmd_claims)
+    p = command(commands, "claims", "the paper's claims against the runs of a sweep: our numbers (means with 95% "
+                "bootstrap intervals over seeds) and a verdict by a stated rule", "lambert-tutorial claims --runs "
+                "results/small", cmd_claims)
+    p.add_argument("--runs", type=existing_dir, required=True, help="a sweep's directory (OUT of reproduce)")
+
+    p = command(commands, "tables", "the per-seed result tables of a sweep (markdown, each under its <!-- table NAME "
+                "--> line, as the README holds them): evaluate's figures, curve points and wall times of every "
+                "finished, evaluated run", "lambert-tutorial tables --runs results/small", cmd_tables)
     p.add_argument("--runs", type=existing_dir, required=True, help="a sweep's directory (OUT of reproduce)")
 
     p = command(commands, "bench", "throughput: update, inference, training, jobs; side by side with torch-ac",

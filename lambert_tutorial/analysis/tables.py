@@ -1,0 +1,93 @@
+"""The README's per-seed result tables, made from a sweep's run files (`lambert-tutorial tables --runs DIR`), so
+that no figure in them is copied by hand: `evaluate`'s figures from per_mission.json, curve points from log.csv,
+wall times from history.json. Each table is named; the README holds each under a `<!-- table NAME -->` line."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from lambert_tutorial.agents import MODEL_NAMES, label_of
+from lambert_tutorial.analysis.claims import smoothed_at
+from lambert_tutorial.analysis.curves import first_step_reaching, seed_dirs
+from lambert_tutorial.runs.directory import RunDir
+
+LEVEL = 0.8  # "first at": the smoothed return's first step at this level, as `summarize --level 0.8` reads it
+EARLY = 0.2  # the scratch table's early point: this share of the budget
+
+
+def evaluated(root: Path, setting: str) -> dict[str, list[RunDir]]:
+    """model -> its finished, evaluated seed directories, in MODEL_NAMES order."""
+    found = seed_dirs(root, setting, finished_only=True)
+    return {m: runs for m in MODEL_NAMES if (runs := [r for r in found.get(m, []) if r.per_mission_file.exists()])}
+
+
+def true_false_gap(task: dict) -> str:
+    """`evaluate`'s figures on one task: the return under the true mission, under a counterfactual one, the gap."""
+    return f"{task['mean']:.2f} | {task['counterfactual']:.2f} | {task['gap']:+.2f}"
+
+
+def number(value: float) -> str:
+    return "—" if math.isnan(value) else f"{value:.2f}"  # NaN: no episode had ended by then
+
+
+def only_task(run: RunDir) -> dict:
+    (task,) = run.per_mission()["per_task"].values()
+    return task
+
+
+def wall_time(run: RunDir) -> str:
+    seconds = sum(s["wall_s"] for s in run.stretches())
+    return f"{seconds / 3600:.2f} h" if seconds >= 1800 else f"{seconds / 60:.1f} min"
+
+
+def evaluation_table(root: Path, model: str, setting: str = "multitask") -> list[str]:
+    """One row per seed of `model`: per task, the return under the true mission, the counterfactual and the gap."""
+    runs = evaluated(root, setting).get(model, [])
+    if not runs:
+        return []
+    tasks = [t.split("-")[0] for t in runs[0].per_mission()["per_task"]]
+    lines = ["| seed | " + " | ".join(f"{t} | counterfactual | gap" for t in tasks) + " |",
+             "|" + "---|" * (1 + 3 * len(tasks))]
+    for run in runs:
+        per_task = run.per_mission()["per_task"].values()
+        lines.append(f"| {run.config().seed} | " + " | ".join(map(true_false_gap, per_task)) + " |")
+    return lines
+
+
+def scratch_table(root: Path) -> list[str]:
+    """One row per model and seed from scratch: the smoothed return at EARLY of the budget and at its end, the first
+    step at LEVEL, `evaluate`'s figures and the wall time."""
+    lines = []
+    for model, runs in evaluated(root, "scratch").items():
+        for run in runs:
+            total = run.config().total_steps
+            if not lines:
+                lines = [f"| model | seed | at {EARLY * total:,.0f} | at {total:,.0f} | first at {LEVEL} | evaluate | "
+                         "counterfactual | gap | wall time |", "|" + "---|" * 9]
+            early, end = (number(smoothed_at(run, step)) for step in (EARLY * total, total))
+            first = first_step_reaching(run, LEVEL)
+            lines.append(f"| {label_of(model)} | {run.config().seed} | {early} | {end} | "
+                         f"{'never' if first is None else f'{first:,.0f}'} | {true_false_gap(only_task(run))} | "
+                         f"{wall_time(run)} |")
+    return lines
+
+
+def transfer_table(root: Path) -> list[str]:
+    """One row per model and seed of transfer: the return of its first update (the multitask model before any
+    gradient step on the new task) and of its last, and `evaluate`'s figures."""
+    lines = ["| model | seed | first update | last update | evaluate | counterfactual | gap |", "|" + "---|" * 7]
+    for model, runs in evaluated(root, "transfer").items():
+        for run in runs:
+            _, returns = run.curve()  # the updates that finished an episode
+            first, last = (number(returns[i] if len(returns) else math.nan) for i in (0, -1))
+            lines.append(f"| {label_of(model)} | {run.config().seed} | {first} | {last} | "
+                         f"{true_false_gap(only_task(run))} |")
+    return lines if len(lines) > 2 else []
+
+
+def result_tables(root: Path) -> dict[str, list[str]]:
+    """Every table, by name; a table whose runs are not finished and evaluated yet is left out."""
+    tables = {f"multitask/{m}": evaluation_table(root, m) for m in MODEL_NAMES}
+    tables |= {"scratch": scratch_table(root), "transfer": transfer_table(root)}
+    return {name: lines for name, lines in tables.items() if lines}
