@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import atexit
 import math
-import multiprocessing
 import os
 import shutil
 import tempfile
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, wait
+from concurrent.futures import wait
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from lambert_tutorial.figures.plots import below
 from lambert_tutorial.runs.directory import RunDir
 from lambert_tutorial.runs.sweep import Job, job_config
 from lambert_tutorial.runs.train import check_config, train
+from lambert_tutorial.runs.workers import worker_pool
 from lambert_tutorial.tokenizer import Tokenizer
 
 REPO = Path(__file__).resolve().parents[1]  # the repository root of a source checkout
@@ -192,7 +192,7 @@ def train_live(params: Parameters, setting: str, models=MODEL_NAMES, env: str | 
             train(cfg, params.runs, progress=False, on_update=plot.refresh)
     else:
         threads = max(1, (os.cpu_count() or 1) // jobs)
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with worker_pool(jobs, fresh_per_task=False) as pool:
             futures = [pool.submit(_train_in_worker, cfg, params.runs, threads) for cfg in configs.values()]
             while not all(f.done() for f in futures):
                 wait(futures, timeout=2.0)

@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
                 "of lr x B, multitask, 2 seeds; resumable; then the table and each model's choice by the fixed rule",
                 "lambert-tutorial tune --out results/tuning --jobs 2", cmd_tune)
     p.add_argument("--out", type=Path, required=True, help="writes OUT/lr<lr>_B<B>/multitask/<model>/seed<S>/")
-    p.add_argument("--models", nargs="+", choices=MODEL_NAMES, default=list(MODEL_NAMES), help="models to tune (default: all)")
+    p.add_argument("--models", nargs="+", choices=MODEL_NAMES, default=list(MODEL_NAMES), help="models to tune")
     p.add_argument("--jobs", type=positive_int, default=None, help="runs trained at once; default: one per core")
     p.add_argument("--report-only", action="store_true", help="train nothing: the table of the finished runs")
 

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -22,6 +21,7 @@ from lambert_tutorial.runs.evaluation import evaluate
 from lambert_tutorial.runs.history import index_runs
 from lambert_tutorial.runs.lock import RunError
 from lambert_tutorial.runs.train import check_config, train
+from lambert_tutorial.runs.workers import worker_pool
 from lambert_tutorial.tokenizer import Tokenizer
 
 # Multitask first (transfer starts from it), the lamBERT models before the baseline; scratch last.
@@ -151,9 +151,7 @@ def sweep(preset: str, out: Path, seeds=SEEDS, models=MODEL_NAMES, settings=SWEE
     bar = tqdm(total=len(plan), unit="run", desc=f"sweep ({jobs} jobs x {threads} threads)", disable=not progress)
     outcomes = Outcomes(plan, out, bar)
     pending, running = list(plan), {}
-    # A fresh worker per run: nothing of one run's process (allocator state, thread pools) carries into the next.
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                             max_tasks_per_child=1) as pool:
+    with worker_pool(jobs) as pool:  # a fresh worker per run
         while pending or running:
             for job in list(pending):
                 if outcomes.blocked(job):

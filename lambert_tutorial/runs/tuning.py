@@ -8,9 +8,8 @@ run_job (resumable, evaluated, final weights only) with the point's values as --
 from __future__ import annotations
 
 import math
-import multiprocessing
 import statistics
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
@@ -24,6 +23,7 @@ from lambert_tutorial.health import is_collapsed
 from lambert_tutorial.runs.lock import RunError
 from lambert_tutorial.runs.directory import RunDir
 from lambert_tutorial.runs.sweep import Job, JobOptions, run_job
+from lambert_tutorial.runs.workers import worker_pool
 
 PRESET = "small"  # its multitask budget, 806,400 steps, covers the first sweep's collapses (266k-490k steps)
 SETTING = "multitask"  # where the paper's headline comparison is
@@ -142,8 +142,7 @@ def run_tasks(out: Path, tasks: list[Task], jobs: int, progress: bool, desc: str
     pending, running, failed = [t for t in tasks if not evaluated[t]], {}, {}
     bar = tqdm(total=len(tasks), initial=len(runs), unit="run", desc=f"{desc} ({jobs} jobs x {threads} threads)",
                disable=not progress)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                             max_tasks_per_child=1) as pool:
+    with worker_pool(jobs) as pool:
         while pending or running:
             while pending and len(running) < jobs:
                 task = pending.pop(0)
