@@ -92,8 +92,8 @@ class PPOConfig:
     gamma: float = 0.99  # not given; the usual discount, and MiniGrid's reward already decays with time
     gae_lambda: float = 0.95  # not given; the PPO paper's and rl-starter-files' value
     epochs: int = 4  # K; not given; rl-starter-files' default (K = 8 reads in half the env steps at twice the cost)
-    minibatch_size: int = 144  # B; not given; 8064 / 56: 224 steps per update (docs/ablations.md: 576 stays blind)
-    lr: float = 1e-3  # not given; with B = 144 lamBERT reads GoToDoor by ~150k steps, at 3e-4 not (docs/ablations.md)
+    minibatch_size: int = 144  # B; not given; 8064 / 56: 224 steps per update; the presets take TUNED's per model
+    lr: float = 1e-3  # not given; the first sweep's, for every model, tuned on lamBERT alone; the presets take TUNED's
     adam_eps: float = 1e-5  # CleanRL's PPO value; a larger eps damps early Adam steps
     max_grad_norm: float = 0.5  # not given; rl-starter-files' and CleanRL's value
     grad_clip: str = "joint"  # joint: one clip over grad(L_ml + L_ppo), as Algorithm 1 takes L; ppo: grad(L_ppo) alone
@@ -168,9 +168,22 @@ def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
     )
 
 
+# Each model's lr and minibatch B in the small and paper presets, as the tuning protocol chose them on the small
+# multitask setting: one grid, budget and selection rule for all three models (docs/ablations.md, *The fair
+# comparison*; `lambert-tutorial tune`). A model whose grid has not finished is absent and keeps PPOConfig's values,
+# those the first sweep used for every model (chosen on lamBERT alone).
+TUNED = {"cnn-gru": (1e-3, 144)}
+
+
+def tuned_ppo(model: str) -> PPOConfig:
+    """PPOConfig with `model`'s tuned lr and B (TUNED)."""
+    lr, minibatch_size = TUNED.get(model, (PPOConfig.lr, PPOConfig.minibatch_size))
+    return PPOConfig(lr=lr, minibatch_size=minibatch_size)
+
+
 def small(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
     """A reduced reproduction of every figure that a 2-core CPU finishes (see the README for its duration)."""
-    return _experiment(setting, model, seed, "small", total_steps=SMALL_STEPS[setting])
+    return _experiment(setting, model, seed, "small", total_steps=SMALL_STEPS[setting], ppo=tuned_ppo(model))
 
 
 def paper(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
@@ -180,7 +193,7 @@ def paper(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
         multitask=("MiniGrid-Fetch-8x8-N3-v0", GOTO_DOOR),  # FetchEnv's default size (8x8, 3 objects)
         transfer=(GOTO_OBJECT,),
     )
-    return _experiment(setting, model, seed, "paper", total_steps=PAPER_STEPS, envs=envs)
+    return _experiment(setting, model, seed, "paper", total_steps=PAPER_STEPS, envs=envs, ppo=tuned_ppo(model))
 
 
 def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> ExperimentConfig:

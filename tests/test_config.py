@@ -1,4 +1,5 @@
-"""The presets take what the ablations chose (docs/ablations.md), and the shipped proof run trained with them reads."""
+"""The presets take what the tuning protocol and the ablations chose (docs/ablations.md), and the shipped proof run
+trained with the first sweep's values reads."""
 
 import csv
 import json
@@ -6,12 +7,13 @@ import json
 import pytest
 
 from lambert_tutorial.agents import MODEL_NAMES
-from lambert_tutorial.config import from_dict, preset_config
+from lambert_tutorial.config import TUNED, from_dict, preset_config
 from lambert_tutorial.notebook import SHIPPED
 from lambert_tutorial.runs.directory import RunDir
 
 PROOF_RUN = SHIPPED / "multitask" / "lambert" / "seed0"
 # docs/ablations.md, "Chosen": B and lr made lamBERT read; the rest kept the paper's method (Algorithm 1, Table 1).
+# The first sweep trained every model with these.
 CHOSEN = {"minibatch_size": 144, "lr": 1e-3, "epochs": 4, "entropy_coef": 0.01, "grad_clip": "joint",
           "warmup_steps": 0}
 
@@ -22,9 +24,16 @@ def chosen_values(cfg):
 
 @pytest.mark.parametrize("preset", ["small", "paper"])
 @pytest.mark.parametrize("model", MODEL_NAMES)
-def test_the_presets_take_the_chosen_values_for_every_model(preset, model):
+def test_the_presets_take_each_models_tuned_lr_and_minibatch_and_the_chosen_method_otherwise(preset, model):
+    lr, minibatch_size = TUNED.get(model, (CHOSEN["lr"], CHOSEN["minibatch_size"]))  # not tuned yet: the first sweep's
     for setting in ("multitask", "scratch", "transfer"):
-        assert chosen_values(preset_config(preset, setting, model, 0)) == (CHOSEN, None, False)
+        expected = {**CHOSEN, "lr": lr, "minibatch_size": minibatch_size}
+        assert chosen_values(preset_config(preset, setting, model, 0)) == (expected, None, False)
+
+
+def test_the_tuned_values_are_apart_from_the_quick_and_starter_presets():
+    assert preset_config("quick", "multitask", "cnn-gru", 0).ppo.minibatch_size == 32  # seconds, for the tests
+    assert preset_config("starter", "multitask", "cnn-gru", 0).ppo.minibatch_size == 256  # rl-starter-files' own
 
 
 def test_the_shipped_proof_run_trained_with_the_chosen_values_and_reads_both_tasks():

@@ -83,6 +83,19 @@ def test_the_tuning_table_in_docs_is_what_tune_report_only_prints_for_the_shippe
     assert shown == report(repo / "results" / "tuning")
 
 
+def test_the_presets_tuned_values_are_what_the_protocol_chose_on_the_shipped_tuning_runs():
+    from lambert_tutorial.config import TUNED
+    from lambert_tutorial.runs.tuning import choice_of
+
+    tuning = Path(__file__).resolve().parents[1] / "results" / "tuning"
+    for model in MODEL_NAMES:
+        choice = choice_of(tuning, model)
+        if choice is None:  # its grid has not finished: the presets keep the first sweep's values
+            assert model not in TUNED, model
+        else:
+            assert TUNED.get(model) == (choice.lr, choice.minibatch_size), model
+
+
 def test_the_readmes_result_tables_are_what_tables_prints_for_the_shipped_runs():
     from lambert_tutorial.analysis.tables import result_tables
 
