@@ -1,6 +1,8 @@
 """The runs this project ships in results/small: every run of the small sweep, finished, in the layout readers use."""
 
+import functools
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -14,7 +16,8 @@ from lambert_tutorial.runs.directory import RunDir, flatten_config
 from lambert_tutorial.runs.evaluation import evaluate
 from lambert_tutorial.runs.sweep import SEEDS, SWEEP_ORDER
 
-SHIPPED = Path(__file__).resolve().parents[1] / "results" / "small"
+REPO = Path(__file__).resolve().parents[1]
+SHIPPED = REPO / "results" / "small"
 JOBS = [(setting, model, seed) for setting in SWEEP_ORDER for model in MODEL_NAMES for seed in SEEDS]
 RUNS = [str(RunDir.of(SHIPPED, *job).path.relative_to(SHIPPED)) for job in JOBS]
 
@@ -51,12 +54,34 @@ def test_the_shipped_results_stay_under_40_mb():
     assert size < 40 * 2**20, f"results/ is {size / 2**20:.1f} MB"
 
 
-def test_the_readmes_claims_table_is_what_claims_prints_for_the_shipped_runs():
+@functools.cache
+def claims_of(runs: Path) -> list[str]:
+    """`claims --runs` of a sweep, once per test session (it plays 1,000 observations for the attention rows)."""
     from lambert_tutorial.analysis.claims import claims_table
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    return claims_table(runs)
+
+
+def test_the_readmes_claims_table_is_what_claims_prints_for_the_shipped_runs():
+    readme = (REPO / "README.md").read_text()
     shown = readme.split("<!-- claims table -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
-    assert shown == claims_table(Path(__file__).resolve().parents[1] / "results" / "small")
+    assert shown == claims_of(SHIPPED)
+
+
+def test_the_first_sweeps_tables_in_docs_are_what_tables_and_claims_print_for_the_runs_the_doc_names():
+    from lambert_tutorial.analysis.tables import result_tables
+
+    doc = (REPO / "docs" / "first-sweep.md").read_text()
+    runs = {re.search(rf"lambert-tutorial {command} --runs (\S+)`", doc)[1] for command in ("tables", "claims")}
+    assert len(runs) == 1, runs  # both read the same directory
+    root = REPO / runs.pop()
+    assert json.loads((root / "multitask/lambert-noml/seed0/config.json").read_text())["ppo"].get(
+        "time_limit", "bootstrap") == "bootstrap"  # the first sweep's runs, not a later sweep's
+    tables = doc.split("<!-- first sweep: tables -->\n", 1)[1].split("\n\n## ", 1)[0]
+    assert tables == "\n\n".join(f"<!-- table {name} -->\n" + "\n".join(lines)
+                                 for name, lines in result_tables(root).items())
+    claims = doc.split("<!-- first sweep: claims -->\n", 1)[1].strip("\n").splitlines()
+    assert claims == claims_of(root)
 
 
 def test_a_shipped_run_evaluated_again_gives_back_its_per_mission_figures(tmp_path):
@@ -77,17 +102,16 @@ def test_a_shipped_run_evaluated_again_gives_back_its_per_mission_figures(tmp_pa
 def test_the_tuning_table_in_docs_is_what_tune_report_only_prints_for_the_shipped_tuning_runs():
     from lambert_tutorial.runs.tuning import report
 
-    repo = Path(__file__).resolve().parents[1]
-    doc = (repo / "docs" / "ablations.md").read_text()
+    doc = (REPO / "docs" / "ablations.md").read_text()
     shown = doc.split("<!-- tuning table -->\n", 1)[1].split("\n\nSo far:", 1)[0].splitlines()
-    assert shown == report(repo / "results" / "tuning")
+    assert shown == report(REPO / "results" / "tuning")
 
 
 def test_the_presets_tuned_values_are_what_the_protocol_chose_on_the_shipped_tuning_runs():
     from lambert_tutorial.config import TUNED
     from lambert_tutorial.runs.tuning import choice_of
 
-    tuning = Path(__file__).resolve().parents[1] / "results" / "tuning"
+    tuning = REPO / "results" / "tuning"
     for model in MODEL_NAMES:
         choice = choice_of(tuning, model)
         if choice is None:  # its grid has not finished: the presets keep the first sweep's values
@@ -99,7 +123,7 @@ def test_the_presets_tuned_values_are_what_the_protocol_chose_on_the_shipped_tun
 def test_the_readmes_result_tables_are_what_tables_prints_for_the_shipped_runs():
     from lambert_tutorial.analysis.tables import result_tables
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (REPO / "README.md").read_text()
     tables = result_tables(SHIPPED)
     assert list(tables) == ["multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer"]
     assert readme.count("<!-- table ") == len(tables)
