@@ -133,12 +133,16 @@ def test_weights_are_kept_only_where_a_later_run_starts_from_them_and_an_evaluat
     multitask, transfer = followup_tasks({"cnn-gru": chosen})
     grid = [Task(p.name, Job(SETTING, m, s), p.overrides) for p in (chosen, other) for m in ("cnn-gru", "lambert")
             for s in SEEDS]
-    tasks = grid + multitask + transfer
-    for task in tasks:  # every run finished and evaluated
+    tasks = grid + multitask
+
+    def finish(task):  # finished and evaluated
         run = run_of(tmp_path, task)
         save_checkpoint(run.weights, {"agent": {}, "update": 1, "step": 1, "complete": True, "wall_s": 1.0})
         run.per_mission_file.write_text("{}")
         run.log_file.write_text("update,step,return_mean,wall_s\n1,8064,0.5,60\n")
+
+    for task in tasks:
+        finish(task)
     link_reset_sources(tmp_path, transfer)
     drop_unused_weights(tmp_path, tasks, {"cnn-gru": chosen})  # lamBERT's grid is not finished: no choice yet
     kept = {(t.directory, t.job.setting, t.job.model, t.job.seed) for t in tasks
@@ -151,6 +155,11 @@ def test_weights_are_kept_only_where_a_later_run_starts_from_them_and_an_evaluat
     lambert_at = {(t.directory, t.job.seed): run_of(tmp_path, t) for t in grid if t.job.model == "lambert"}
     assert lambert_at[(other.name, 100)].weights.exists()  # chosen now: its transfer follow-up starts here
     assert not lambert_at[(chosen.name, 100)].weights.exists()  # the point lamBERT did not choose
+    for task in transfer[:-1]:  # CNN+GRU's transfer follow-ups, but for one
+        finish(task)
+    drop_unused_weights(tmp_path, tasks, {"cnn-gru": chosen, "lambert": other})
+    cnn = [run_of(tmp_path, Task(chosen.name, Job(SETTING, "cnn-gru", seed), ())).weights for seed in (100, 101, 102)]
+    assert [w.exists() for w in cnn] == [False, False, True]  # seed 102's reset transfer has not run yet
     dropped = lambert_at[(other.name, 101)]  # evaluated, its weights dropped
     args = ["train", "--setting", "multitask", "--model", "lambert", "--seed", "101", "--preset", "small",
             "--out", str(dropped.path.parents[2])] + [a for o in other.overrides for a in ("--set", o)]

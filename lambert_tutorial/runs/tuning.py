@@ -103,23 +103,29 @@ def run_of(out: Path, task: Task) -> RunDir:
     return RunDir.of(Path(out) / task.directory, *task.job)
 
 
-def starts_others(task: Task, chosen: dict[str, Point]) -> bool:
-    """Whether a later run of the protocol starts from this run's final weights: a multitask run of the grid, of a
-    seed the transfer follow-ups use, at its model's chosen point (at every point while the choice is not made)."""
+def starts_others(out: Path, task: Task, chosen: dict[str, Point]) -> bool:
+    """Whether a later run of the protocol will start from this run's final weights: a multitask run of the grid, of
+    a seed the transfer follow-ups use, at its model's chosen point (at every point while the choice is not made),
+    while its two transfer follow-ups (critic carried and reset) have not both been evaluated."""
     point = next((p for p in GRID if p.name == task.directory), None)
-    if point is None or task.job.setting != SETTING or task.job.seed not in followup_seeds(task.job.model):
+    model, seed = task.job.model, task.job.seed
+    if point is None or task.job.setting != SETTING or seed not in followup_seeds(model):
         return False
-    return chosen.get(task.job.model, point) == point
+    if model not in chosen:
+        return True
+    followups = (RunDir.of(Path(out) / name, "transfer", model, seed) for name in (point.name, f"{point.name}_reset"))
+    return chosen[model] == point and not all(run.per_mission_file.exists() for run in followups)
 
 
 def drop_unused_weights(out: Path, tasks: list[Task], chosen: dict[str, Point]) -> list[Path]:
-    """Delete the final weights of the evaluated runs among `tasks` that no later run starts from: their log.csv,
-    per_mission.json and history.json are the protocol's record, and 0.4-0.7 MB a run would not fit results/ in
-    the 40 MB it may hold. A symlinked directory (<point>_reset/multitask) is never one of `tasks`."""
+    """Delete the final weights of the evaluated runs among `tasks` that no later run will start from: their
+    log.csv, per_mission.json and history.json are the protocol's record, and 0.4-0.7 MB a run would not let
+    results/ hold two whole sweeps in the 40 MB it may. A symlinked directory (<point>_reset/multitask) is never one
+    of `tasks`."""
     dropped = []
     for task in tasks:
         run = run_of(out, task)
-        if run.per_mission_file.exists() and run.weights.exists() and not starts_others(task, chosen):
+        if run.per_mission_file.exists() and run.weights.exists() and not starts_others(out, task, chosen):
             run.weights.unlink()
             dropped.append(run.weights)
     return dropped
@@ -172,10 +178,13 @@ def tune(out: Path, models=MODEL_NAMES, seeds=SEEDS, jobs: int = 1, progress: bo
     options = JobOptions(episodes=episodes, command=command)
     grid = [Task(point.name, job, point.overrides) for point, job in tuning_jobs(models, seeds)]
     runs = run_tasks(out, grid, jobs, progress, "tuning grid", options)
-    multitask, transfer = followup_tasks(chosen_points(out, models))
+    chosen = chosen_points(out, models)
+    multitask, transfer = followup_tasks(chosen)
     runs += run_tasks(out, multitask, jobs, progress, "at the chosen points, multitask", options)
     link_reset_sources(out, transfer)
-    return runs + run_tasks(out, transfer, jobs, progress, "at the chosen points, transfer", options)
+    runs += run_tasks(out, transfer, jobs, progress, "at the chosen points, transfer", options)
+    drop_unused_weights(out, grid + multitask, chosen)  # the transfer runs that started from them are evaluated
+    return runs
 
 
 def link_reset_sources(out: Path, transfer: list[Task]) -> None:
