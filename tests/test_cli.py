@@ -118,6 +118,15 @@ def test_a_row_logged_after_the_last_checkpoint_is_not_duplicated(tmp_path):
     assert [r["update"] for r in rows] == ["1", "2", "3"] and rows[2]["return_mean"] != "0.5"
 
 
+def test_reproduce_trains_only_the_models_named(tmp_path):
+    assert main(["reproduce", "--preset", "quick", "--out", str(tmp_path), "--seeds", "0", "--episodes", "2",
+                 "--models", "cnn-gru", "--jobs", "1"]) == 0
+    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.glob("*/*/seed*")) == [
+        "multitask/cnn-gru/seed0", "scratch/cnn-gru/seed0", "transfer/cnn-gru/seed0"]
+    assert (tmp_path / "figures" / "reward_curves.png").exists()
+    assert not (tmp_path / "figures" / "attention_gotodoor.png").exists()  # no lamBERT run to draw it from
+
+
 def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert main(["reproduce", "--preset", "quick", "--out", str(tmp_path), "--seeds", "0", "--episodes", "8",
                  "--jobs", "1"]) == 0  # in this process: the suite's workers already use every core
@@ -327,6 +336,7 @@ def test_an_out_that_cannot_be_written_gives_one_line_and_exit_2_with_nothing_cr
     (["fly"], "invalid choice: 'fly'"),
     (["reproduce", "--preset", "huge", "--out", "{out}"], "argument --preset: invalid choice: 'huge'"),
     (["reproduce", "--seeds", "x", "--out", "{out}"], "argument --seeds: invalid int value: 'x'"),
+    (["reproduce", "--models", "bert", "--out", "{out}"], "argument --models: invalid choice: 'bert'"),
     (["reproduce", "--episodes", "0", "--out", "{out}"], "argument --episodes: must be a positive integer, got 0"),
     (["evaluate", "--run", "{tmp}", "--episodes", "-1"], "argument --episodes: must be a positive integer, got -1"),
     (["evaluate", "--run", "{tmp}", "--device", "gpu"], "argument --device: invalid choice: 'gpu'"),

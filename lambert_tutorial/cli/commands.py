@@ -50,10 +50,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
         if args.jobs is not None:
             raise ValueError("--jobs is for the sweep on this machine; on Ray, --ray-cpus sets each run's share")
-        ray_sweep(args.preset, args.out, address=args.ray, seeds=args.seeds, cpus=args.ray_cpus, gpus=args.ray_gpus,
-                  options=options)
+        ray_sweep(args.preset, args.out, address=args.ray, seeds=args.seeds, models=args.models, cpus=args.ray_cpus,
+                  gpus=args.ray_gpus, options=options)
     else:
-        sweep(args.preset, args.out, seeds=args.seeds, jobs=args.jobs or default_jobs(), options=options)
+        sweep(args.preset, args.out, seeds=args.seeds, models=args.models, jobs=args.jobs or default_jobs(),
+              options=options)
     for path in make_figures(args.out, args.out / "figures"):
         print(f"wrote {path}")
     return 0

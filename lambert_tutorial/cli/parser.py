@@ -51,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="small", choices=list(PRESETS), help="sizes and budgets (config.py)")
     p.add_argument("--out", type=writable_dir, required=True, help="writes OUT/<setting>/<model>/seed<S>/")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds of every setting and model")
+    p.add_argument("--models", nargs="+", choices=MODEL_NAMES, default=list(MODEL_NAMES),
+                   help="train these models' runs only (a transfer run needs its multitask run in OUT)")
     p.add_argument("--episodes", type=positive_int,
                    help=f"evaluation episodes per run and mission kind; default {EVAL_EPISODES}, quick preset "
                         f"{QUICK_EVAL_EPISODES}")
