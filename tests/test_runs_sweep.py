@@ -65,8 +65,20 @@ def test_an_unfinished_run_does_not_drop_its_checkpoint(tmp_path):
     assert (run / "checkpoint.pt").exists() and not (run / "weights.pt").exists()
 
 
-def test_the_sweep_indexes_its_runs_in_runs_json(tmp_path):
+def test_the_sweep_indexes_its_runs_in_runs_json_as_each_finishes(tmp_path, monkeypatch):
+    from lambert_tutorial.runs import sweep as sweep_module
+
+    indexed_before = []  # what runs.json listed as each run started
+
+    def run_job(job, **kwargs):
+        index = tmp_path / "runs.json"
+        indexed_before.append(sorted(json.loads(index.read_text())["runs"]) if index.exists() else None)
+        return real_run_job(job, **kwargs)
+
+    real_run_job = sweep_module.run_job
+    monkeypatch.setattr(sweep_module, "run_job", run_job)
     sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), settings=("scratch", "multitask"), progress=False)
+    assert indexed_before == [None, ["multitask/cnn-gru/seed0"]]  # a sweep stopped between runs leaves its index
     runs = json.loads((tmp_path / "runs.json").read_text())["runs"]
     assert set(runs) == {"multitask/cnn-gru/seed0", "scratch/cnn-gru/seed0"}
     for run in runs.values():

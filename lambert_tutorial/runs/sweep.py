@@ -144,8 +144,10 @@ def sweep(preset: str, out: Path, seeds=SEEDS, models=MODEL_NAMES, settings=SWEE
     check_jobs(preset, plan, options.overrides, options.device)
     work = partial(run_job, preset=preset, out=out, options=options)
     if jobs == 1:  # in this process, one after another, each with its own progress bar
-        runs = [work(job, progress=progress) for job in plan]
-        index_runs(out)
+        runs = []
+        for job in plan:
+            runs.append(work(job, progress=progress))
+            index_runs(out)  # as each run finishes, as the parallel sweep does
         return runs
     threads = max(1, torch.get_num_threads() // jobs)
     bar = tqdm(total=len(plan), unit="run", desc=f"sweep ({jobs} jobs x {threads} threads)", disable=not progress)
