@@ -120,6 +120,24 @@ def test_the_presets_tuned_values_are_what_the_protocol_chose_on_the_shipped_tun
             assert TUNED.get(model) == (choice.lr, choice.minibatch_size), model
 
 
+def test_every_run_of_the_new_sweep_so_far_trained_with_todays_preset_and_logged_its_health():
+    """The sweep at each model's tuned values, trained beside the first until its 27 runs are in (docs/ablations.md):
+    no run of it may come from other values or code without the health columns, and no finished one collapsed."""
+    from lambert_tutorial.config import to_dict
+    from lambert_tutorial.health import HEALTH_COLUMNS
+    from lambert_tutorial.runs.directory import config_differences, run_dirs
+
+    runs = run_dirs(REPO / "results" / "small-tuned")
+    assert runs  # its CNN+GRU runs at least
+    for run in runs:
+        cfg = run.config()
+        planned = preset_config("small", cfg.setting, cfg.model.name, cfg.seed)
+        assert config_differences(to_dict(cfg), to_dict(planned)) == [], run.path
+        assert set(HEALTH_COLUMNS) <= set(run.log_rows()[0]), run.path
+        if run.per_mission_file.exists():
+            assert not run.per_mission()["health"]["collapsed"], run.path
+
+
 def test_the_readmes_result_tables_are_what_tables_prints_for_the_shipped_runs():
     from lambert_tutorial.analysis.tables import result_tables
 
