@@ -133,7 +133,7 @@ def test_every_run_of_the_new_sweep_so_far_trained_with_todays_preset_and_logged
         cfg = run.config()
         planned = preset_config("small", cfg.setting, cfg.model.name, cfg.seed)
         assert config_differences(to_dict(cfg), to_dict(planned)) == [], run.path
-        assert set(HEALTH_COLUMNS) <= set(run.log_rows()[0]), run.path
+        assert set(HEALTH_COLUMNS) <= set(run.log_file.read_text().split("\n", 1)[0].split(",")), run.path
         if run.per_mission_file.exists():
             assert not run.per_mission()["health"]["collapsed"], run.path
 
