@@ -34,6 +34,7 @@ LAST_SHARE = 0.2  # the selection reads the last 20% of the budget
 TIE = 0.01  # mean returns closer than this are a tie: the lower lr wins, then the larger B (fewer steps)
 EVAL_EPISODES = 1000
 FOLLOWUP_SEEDS = {"cnn-gru": (100, 101, 102), "bert": (100,)}  # the time limit and transfer at the chosen point
+BOOTSTRAP, RESET = "_bootstrap", "_reset"  # the follow-ups' directories: <point>_bootstrap, <point>_reset
 
 
 @dataclass(frozen=True, order=True)
@@ -91,10 +92,10 @@ def followup_tasks(chosen: dict[str, Point]) -> tuple[list[Task], list[Task]]:
         for seed in followup_seeds(model):
             if seed not in SEEDS:  # the grid trained the others at this point already
                 multitask.append(Task(point.name, Job(SETTING, model, seed), point.overrides))
-            multitask.append(Task(f"{point.name}_bootstrap", Job(SETTING, model, seed),
+            multitask.append(Task(point.name + BOOTSTRAP, Job(SETTING, model, seed),
                                   (*point.overrides, "ppo.time_limit=bootstrap")))
             transfer.append(Task(point.name, Job("transfer", model, seed), point.overrides))
-            transfer.append(Task(f"{point.name}_reset", Job("transfer", model, seed),
+            transfer.append(Task(point.name + RESET, Job("transfer", model, seed),
                                  (*point.overrides, "transfer_value_head=reset")))
     return multitask, transfer
 
@@ -113,7 +114,7 @@ def starts_others(out: Path, task: Task, chosen: dict[str, Point]) -> bool:
         return False
     if model not in chosen:
         return True
-    followups = (RunDir.of(Path(out) / name, "transfer", model, seed) for name in (point.name, f"{point.name}_reset"))
+    followups = (RunDir.of(Path(out) / name, "transfer", model, seed) for name in (point.name, point.name + RESET))
     return chosen[model] == point and not all(run.per_mission_file.exists() for run in followups)
 
 
@@ -192,9 +193,9 @@ def link_reset_sources(out: Path, transfer: list[Task]) -> None:
     link to <point>/multitask, where transfer looks for them."""
     for task in transfer:
         source = Path(out) / task.directory / "multitask"
-        if task.directory.endswith("_reset") and not source.is_symlink():
+        if task.directory.endswith(RESET) and not source.is_symlink():
             source.parent.mkdir(parents=True, exist_ok=True)
-            source.symlink_to(Path("..") / task.directory.removesuffix("_reset") / "multitask")
+            source.symlink_to(Path("..") / task.directory.removesuffix(RESET) / "multitask")
 
 
 def log_rows(run: RunDir | Path) -> list[dict[str, float]]:
@@ -282,17 +283,17 @@ def followup_report(out: Path, models=MODEL_NAMES) -> list[str]:
             continue
         for seed in followup_seeds(model):
             cells = []
-            for directory in (point.name, f"{point.name}_bootstrap"):
+            for directory in (point.name, point.name + BOOTSTRAP):
                 run = RunDir.of(Path(out) / directory, SETTING, model, seed)
                 cells.append(f"{run_summary(run)['last_return']:.3f}" if run.per_mission_file.exists() else "—")
             transfer = {}
-            for directory in (point.name, f"{point.name}_reset"):
+            for directory in (point.name, point.name + RESET):
                 run = RunDir.of(Path(out) / directory, "transfer", model, seed)
                 rows = log_rows(run) if run.per_mission_file.exists() else []
                 returns = [r["return_mean"] for r in rows if not math.isnan(r["return_mean"])]
                 last = returns[-max(1, round(LAST_SHARE * len(returns))):]
                 transfer[directory] = (f"{np.mean(returns):.3f}", f"{np.mean(last):.3f}") if returns else ("—", "—")
-            carry, reset = transfer[point.name], transfer[f"{point.name}_reset"]
+            carry, reset = transfer[point.name], transfer[point.name + RESET]
             lines.append(f"| {model} | {point.name} | {seed} | {cells[0]} | {cells[1]} | {carry[0]} | {reset[0]} | "
                          f"{carry[1]} | {reset[1]} |")
     return lines if len(lines) > 3 else []  # no model has a choice yet: no table
