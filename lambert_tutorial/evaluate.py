@@ -14,6 +14,7 @@ from lambert_tutorial.agents import MODELS
 from lambert_tutorial.config import ExperimentConfig
 from lambert_tutorial.envs import N_ACTIONS, Episode, EpisodeTracker, make_vector_env, task_name, verb_phrase
 from lambert_tutorial.health import is_collapsed, ratio_floor, representation_health
+from lambert_tutorial.intervals import interval
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
 from lambert_tutorial.tokenizer import Tokenizer
@@ -69,15 +70,21 @@ def group_returns(episodes: list[Episode], env_ids: tuple[str, ...]) -> dict[str
 
 
 def summarize(episodes: list[Episode], counterfactual: list[Episode], env_ids: tuple[str, ...]) -> dict:
-    """Mean return per verb phrase and per task, beside it the counterfactual mean and the gap (the reading)."""
+    """Mean return per verb phrase and per task, beside it the counterfactual mean and the gap (the reading), each
+    mean and gap with its 95% bootstrap interval over the episodes. The k-th episode of an env is the same scene
+    under both missions (play_episodes), so the gap's interval resamples scenes: their paired differences."""
     true, false = group_returns(episodes, env_ids), group_returns(counterfactual, env_ids)
     result = {"episodes": len(episodes), "return_mean": float(np.mean([e.ret for e in episodes])),
               "counterfactual_mean": float(np.mean([e.ret for e in counterfactual]))}
     for level in ("per_phrase", "per_task"):
         result[level] = {}
         for key, returns in sorted(true[level].items()):
-            mean, cf = float(np.mean(returns)), float(np.mean(false[level][key]))
-            result[level][key] = {"mean": mean, "episodes": len(returns), "counterfactual": cf, "gap": mean - cf}
+            cf_returns = false[level][key]
+            mean, cf = float(np.mean(returns)), float(np.mean(cf_returns))
+            paired = len(cf_returns) == len(returns)  # the same scenes, in the same order
+            gap_interval = interval(np.subtract(returns, cf_returns)) if paired else interval(returns, cf_returns)
+            result[level][key] = {"mean": mean, "interval": list(interval(returns)), "episodes": len(returns),
+                                  "counterfactual": cf, "gap": mean - cf, "gap_interval": list(gap_interval)}
     return result
 
 

@@ -163,8 +163,10 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     shown = capsys.readouterr().out.split("\n\n")
     assert [t.splitlines()[0] for t in shown] == [f"<!-- table {n} -->" for n in (
         "multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer")]
-    cnn = per_mission["per_task"]["Fetch-5x5-N2"]  # each figure as per_mission.json has it
-    assert f"| 0 | {cnn['mean']:.2f} | {cnn['counterfactual']:.2f} | {cnn['gap']:+.2f} |" in shown[2]
+    cnn = per_mission["per_task"]["Fetch-5x5-N2"]  # each figure as per_mission.json has it, with its intervals
+    (low, high), (gap_low, gap_high) = cnn["interval"], cnn["gap_interval"]
+    assert (f"| 0 | {cnn['mean']:.2f} [{low:.2f}, {high:.2f}] | {cnn['counterfactual']:.2f} | "
+            f"{cnn['gap']:+.2f} [{gap_low:+.2f}, {gap_high:+.2f}] |") in shown[2]
     assert main(["tables", "--runs", str(partial)]) == 0  # the run still training is left out
     rows = capsys.readouterr().out.splitlines()
     assert rows[0] == "<!-- table scratch -->" and [r.split(" | ")[0] for r in rows[3:]] == ["| lamBERT (prop.)",

@@ -78,6 +78,18 @@ def test_an_agent_that_ignores_the_mission_shows_no_gap(door_cfg):
     door = result["per_task"]["GoToDoor-5x5"]
     assert 0.05 < door["mean"] < 0.6  # the nearest door is sometimes the right one ...
     assert door["counterfactual"] == door["mean"]  # ... and the same scenes give it the same episodes
+    low, high = door["interval"]
+    assert low < door["mean"] < high  # some scenes it wins, some not: the mean has spread over the episodes
+    assert door["gap_interval"] == [0.0, 0.0]  # paired by scene: every difference is 0, so is every resample
+
+
+def test_the_gap_interval_resamples_scenes_and_covers_the_gap(door_cfg):
+    tokenizer = Tokenizer()
+    result = paired_summary(door_cfg, ScriptedDoorAgent(tokenizer, follow=True), tokenizer)
+    door = result["per_task"]["GoToDoor-5x5"]
+    (low, high), (gap_low, gap_high) = door["interval"], door["gap_interval"]
+    assert low <= door["mean"] <= high and 0 < gap_low <= door["gap"] <= gap_high
+    assert result["per_phrase"]["go to the"]["gap_interval"] == door["gap_interval"]  # one phrase, the same episodes
 
 
 def test_the_reading_probe_leaves_the_training_rng_untouched_and_repeats_itself(door_cfg):

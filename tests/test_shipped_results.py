@@ -122,7 +122,8 @@ def test_the_presets_tuned_values_are_what_the_protocol_chose_on_the_shipped_tun
 
 def test_every_run_of_the_new_sweep_so_far_trained_with_todays_preset_and_logged_its_health():
     """The sweep at each model's tuned values, trained beside the first until its 27 runs are in (docs/ablations.md):
-    no run of it may come from other values or code without the health columns, and no finished one collapsed."""
+    no run of it may come from other values or code without the health columns, no finished one collapsed, and
+    each evaluation gives its figures' intervals over the episodes."""
     from lambert_tutorial.config import to_dict
     from lambert_tutorial.health import HEALTH_COLUMNS
     from lambert_tutorial.runs.directory import config_differences, run_dirs
@@ -135,7 +136,11 @@ def test_every_run_of_the_new_sweep_so_far_trained_with_todays_preset_and_logged
         assert config_differences(to_dict(cfg), to_dict(planned)) == [], run.path
         assert set(HEALTH_COLUMNS) <= set(run.log_file.read_text().split("\n", 1)[0].split(",")), run.path
         if run.per_mission_file.exists():
-            assert not run.per_mission()["health"]["collapsed"], run.path
+            per_mission = run.per_mission()
+            assert not per_mission["health"]["collapsed"], run.path
+            for figures in (*per_mission["per_task"].values(), *per_mission["per_phrase"].values()):
+                (low, high), (gap_low, gap_high) = figures["interval"], figures["gap_interval"]
+                assert low <= figures["mean"] <= high and gap_low <= figures["gap"] <= gap_high, run.path
 
 
 def test_the_readmes_result_tables_are_what_tables_prints_for_the_shipped_runs():

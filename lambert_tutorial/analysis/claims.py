@@ -1,13 +1,14 @@
 """The paper's claims against our runs: one row per claim, our numbers, and a verdict computed from them.
 
-Every number is a mean over the seeds found with its 95% bootstrap interval over seeds (scipy.stats.bootstrap,
-percentile method), of the return averaged over a window of the budget unless the row says otherwise. Each
-comparison a claim makes is a difference between two models (or a model and a threshold) whose interval either
-lies on the claimed side of 0 ("yes"), on the other side ("no"), or straddles it ("level"). A claim holds when
-every comparison says yes, does not hold when one says no, and is "level" otherwise: a difference inside the noise
-of the seeds is no verdict. With a single seed there is no interval, and the means decide. Attention peak rates
-get binomial (Clopper-Pearson) intervals over observations instead. "not tested at this budget" where the runs a
-claim needs are missing.
+Every number is a mean over the seeds found with its 95% bootstrap interval over seeds (`intervals.interval`,
+scipy.stats.bootstrap, percentile method), of the return averaged over a window of the budget unless the row says
+otherwise. Each comparison a claim makes is a difference between two models (or a model and a threshold) whose
+interval either lies on the claimed side of 0 ("yes"), on the other side ("no"), or straddles it ("level"). A claim
+holds when every comparison says yes, does not hold when one says no, and is "level" otherwise: a difference inside
+the noise of the seeds is no verdict. With a single seed there is no interval, and the means decide. Attention peak
+rates get binomial (Clopper-Pearson) intervals over observations instead. "not tested at this budget" where the
+runs a claim needs are missing. (A single run's `evaluate` figures carry their own intervals over its episodes,
+per_mission.json; a claim compares models over seeds, whose spread includes the episodes'.)
 
 With three seeds a bootstrap interval is crude (a resample has 10 distinct means) and narrower than the true
 uncertainty; it is still the honest minimum: a difference it does not separate from 0 is not a finding.
@@ -20,16 +21,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy import stats
 
 from lambert_tutorial.agents import MODEL_NAMES, MODELS, make_agent
 from lambert_tutorial.analysis.curves import load_per_mission, seed_dirs, smoothed_curve
 from lambert_tutorial.grounding import attention_peaks
+from lambert_tutorial.intervals import interval, rate_interval
 from lambert_tutorial.runs.directory import RunDir
 
 HOLDS, FAILS, LEVEL, UNTESTED = "holds", "does not hold", "level", "not tested at this budget"
-CONFIDENCE = 0.95
-RESAMPLES = 9999
 WINDOW = 0.2  # the share of the budget a windowed comparison averages over (its first or last 20%)
 LAMBERTS = tuple(m for m in MODEL_NAMES if MODELS[m].has_attention)  # the two BERT networks
 
@@ -40,22 +39,6 @@ class Claim:
     ours: str  # our numbers
     rule: str  # how the verdict follows from them
     verdict: str
-
-
-def interval(*samples, statistic=None) -> tuple[float, float]:
-    """The 95% percentile-bootstrap interval of `statistic` (default: the mean of one sample; the difference of
-    means of two independent samples); the statistic itself, twice, where a sample has fewer than 2 values or no
-    spread (a resample could not differ)."""
-    samples = [np.asarray(x, dtype=float) for x in samples]
-    if statistic is None:
-        statistic = (lambda x, axis=-1: x.mean(axis)) if len(samples) == 1 else \
-            (lambda x, y, axis=-1: x.mean(axis) - y.mean(axis))
-    point = float(statistic(*samples))
-    if any(len(x) < 2 for x in samples) or all(np.ptp(x) == 0 for x in samples):
-        return point, point
-    result = stats.bootstrap(samples, statistic, confidence_level=CONFIDENCE, n_resamples=RESAMPLES,
-                             method="percentile", paired=False, vectorized=True, rng=0)
-    return float(result.confidence_interval.low), float(result.confidence_interval.high)
 
 
 def show(values) -> str:
@@ -207,12 +190,6 @@ def reading_claim(root: Path) -> Claim:
 ATTENTION_KINDS = {"type_on_object_or_door": "a type head peaks on objects and doors",
                    "color_on_named_object": "a color head peaks on the named object's color",
                    "word_on_color_word": "a word head peaks on the color word"}
-
-
-def rate_interval(rate: float, n: int) -> tuple[float, float]:
-    """The 95% Clopper-Pearson interval of a rate measured on `n` observations."""
-    ci = stats.binomtest(round(rate * n), n).proportion_ci(confidence_level=CONFIDENCE)
-    return float(ci.low), float(ci.high)
 
 
 def attention_claims(root: Path, layer: int = 1) -> list[Claim]:

@@ -23,8 +23,13 @@ def evaluated(root: Path, setting: str) -> dict[str, list[RunDir]]:
 
 
 def true_false_gap(task: dict) -> str:
-    """`evaluate`'s figures on one task: the return under the true mission, under a counterfactual one, the gap."""
-    return f"{task['mean']:.2f} | {task['counterfactual']:.2f} | {task['gap']:+.2f}"
+    """`evaluate`'s figures on one task: the return under the true mission, under a counterfactual one, the gap;
+    the return and the gap with their intervals over the episodes where per_mission.json has them."""
+    if "interval" not in task:  # evaluated before evaluate wrote intervals
+        return f"{task['mean']:.2f} | {task['counterfactual']:.2f} | {task['gap']:+.2f}"
+    (low, high), (gap_low, gap_high) = task["interval"], task["gap_interval"]
+    return (f"{task['mean']:.2f} [{low:.2f}, {high:.2f}] | {task['counterfactual']:.2f} | "
+            f"{task['gap']:+.2f} [{gap_low:+.2f}, {gap_high:+.2f}]")
 
 
 def number(value: float) -> str:

@@ -82,11 +82,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from lambert_tutorial.runs.evaluation import evaluate
 
     result = evaluate(args.run, args.episodes, args.device)
-    print(f"{'':>20}  return  counterfactual  gap (the reading)")
+    print(f"{'':>20}  return [95% interval]  counterfactual  gap (the reading) [95% interval]")
     for level in ("per_phrase", "per_task"):
         for name, stats in result[level].items():
-            print(f"{name!r:>20}: {stats['mean']:6.3f}  {stats['counterfactual']:14.3f}  {stats['gap']:+.3f}"
-                  f"   over {stats['episodes']} episodes")
+            (low, high), (gap_low, gap_high) = stats["interval"], stats["gap_interval"]
+            print(f"{name!r:>20}: {stats['mean']:6.3f} [{low:.3f}, {high:.3f}]  {stats['counterfactual']:14.3f}  "
+                  f"{stats['gap']:+.3f} [{gap_low:+.3f}, {gap_high:+.3f}]   over {stats['episodes']} episodes")
     word = result["color_word"]
     layers = ", ".join(f"{w:.2f}" for w in word["cls_attention_by_layer"]) or "-"
     print(f"the color word: swapped for another, pi(.|o) changes by {word['policy_tv']:.3f} (total variation); "
