@@ -90,8 +90,11 @@ def test_a_shipped_run_evaluated_again_gives_back_its_per_mission_figures(tmp_pa
     shipped = RunDir.of(SHIPPED, "scratch", "cnn-gru", 0)
     copy = RunDir(shutil.copytree(shipped.path, tmp_path / "seed0", ignore=shutil.ignore_patterns(RunDir.PER_MISSION)))
     again, before = evaluate(copy.path, EVAL_EPISODES, "cpu"), shipped.per_mission()
-    played = lambda result: flatten_config({k: result[k] for k in ("episodes", "return_mean", "counterfactual_mean",
-                                                                     "per_task", "per_phrase")})
+
+    def played(result):  # the figures of the episodes played (the shipped file predates their intervals)
+        kept = ("episodes", "return_mean", "counterfactual_mean", "per_task", "per_phrase")
+        return {k: v for k, v in flatten_config({k: result[k] for k in kept}).items() if not k.endswith("interval")}
+
     assert played(again) == pytest.approx(played(before), abs=1e-9)  # the same episodes, action for action
     word, shipped_word = again["color_word"], before["color_word"]  # floats another CPU may round apart in the end
     assert word["observations"] == shipped_word["observations"]
