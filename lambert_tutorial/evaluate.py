@@ -79,10 +79,9 @@ def summarize(episodes: list[Episode], counterfactual: list[Episode], env_ids: t
     for level in ("per_phrase", "per_task"):
         result[level] = {}
         for key, returns in sorted(true[level].items()):
-            cf_returns = false[level][key]
+            cf_returns = false[level][key]  # the same scenes, in the same order
             mean, cf = float(np.mean(returns)), float(np.mean(cf_returns))
-            paired = len(cf_returns) == len(returns)  # the same scenes, in the same order
-            gap_interval = interval(np.subtract(returns, cf_returns)) if paired else interval(returns, cf_returns)
+            gap_interval = interval(np.subtract(returns, cf_returns))
             result[level][key] = {"mean": mean, "interval": list(interval(returns)), "episodes": len(returns),
                                   "counterfactual": cf, "gap": mean - cf, "gap_interval": list(gap_interval)}
     return result

@@ -26,6 +26,12 @@ def interval(*samples, statistic=None) -> tuple[float, float]:
     return float(result.confidence_interval.low), float(result.confidence_interval.high)
 
 
+def with_interval(value: float, bounds, spec: str = ".2f") -> str:
+    """`value [low, high]`, each formatted by `spec`."""
+    low, high = bounds
+    return f"{value:{spec}} [{low:{spec}}, {high:{spec}}]"
+
+
 def rate_interval(rate: float, n: int) -> tuple[float, float]:
     """The 95% Clopper-Pearson interval of a rate measured on `n` observations."""
     ci = stats.binomtest(round(rate * n), n).proportion_ci(confidence_level=CONFIDENCE)

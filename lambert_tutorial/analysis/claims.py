@@ -25,7 +25,7 @@ import torch
 from lambert_tutorial.agents import MODEL_NAMES, MODELS, make_agent
 from lambert_tutorial.analysis.curves import load_per_mission, seed_dirs, smoothed_curve
 from lambert_tutorial.grounding import attention_peaks
-from lambert_tutorial.intervals import interval, rate_interval
+from lambert_tutorial.intervals import interval, rate_interval, with_interval
 from lambert_tutorial.runs.directory import RunDir
 
 HOLDS, FAILS, LEVEL, UNTESTED = "holds", "does not hold", "level", "not tested at this budget"
@@ -43,8 +43,7 @@ class Claim:
 
 def show(values) -> str:
     values = np.asarray(values, dtype=float)
-    low, high = interval(values)
-    return f"{values.mean():.2f} [{low:.2f}, {high:.2f}]" if len(values) > 1 else f"{values.mean():.2f}"
+    return with_interval(values.mean(), interval(values)) if len(values) > 1 else f"{values.mean():.2f}"
 
 
 def direction(above, below=None, threshold: float = 0.0) -> str:
@@ -210,8 +209,8 @@ def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
         heads, n, chance = trained[kind]["per_head"], trained[kind]["observations"], trained[kind]["chance"]
         best, ref = max(heads), max(before[kind]["per_head"])
         (low, high), (ref_low, ref_high) = rate_interval(best, n), rate_interval(ref, before[kind]["observations"])
-        ours = (f"best head {heads.index(best) + 1}: {best:.2f} [{low:.2f}, {high:.2f}] of {n} observations "
-                f"(untrained best {ref:.2f} [{ref_low:.2f}, {ref_high:.2f}], chance {chance:.2f})")
+        ours = (f"best head {heads.index(best) + 1}: {with_interval(best, (low, high))} of {n} observations "
+                f"(untrained best {with_interval(ref, (ref_low, ref_high))}, chance {chance:.2f})")
         above = low > max(ref_high, chance)
         rows.append(Claim(claim, ours, rule, HOLDS if above else FAILS if high < ref_low else LEVEL))
     return rows

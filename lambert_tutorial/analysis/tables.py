@@ -10,6 +10,7 @@ from pathlib import Path
 from lambert_tutorial.agents import MODEL_NAMES, label_of
 from lambert_tutorial.analysis.claims import smoothed_at
 from lambert_tutorial.analysis.curves import first_step_reaching, seed_dirs
+from lambert_tutorial.intervals import with_interval
 from lambert_tutorial.runs.directory import RunDir
 
 LEVEL = 0.8  # "first at": the smoothed return's first step at this level, as `summarize --level 0.8` reads it
@@ -27,9 +28,8 @@ def true_false_gap(task: dict) -> str:
     the return and the gap with their intervals over the episodes where per_mission.json has them."""
     if "interval" not in task:  # evaluated before evaluate wrote intervals
         return f"{task['mean']:.2f} | {task['counterfactual']:.2f} | {task['gap']:+.2f}"
-    (low, high), (gap_low, gap_high) = task["interval"], task["gap_interval"]
-    return (f"{task['mean']:.2f} [{low:.2f}, {high:.2f}] | {task['counterfactual']:.2f} | "
-            f"{task['gap']:+.2f} [{gap_low:+.2f}, {gap_high:+.2f}]")
+    return (f"{with_interval(task['mean'], task['interval'])} | {task['counterfactual']:.2f} | "
+            f"{with_interval(task['gap'], task['gap_interval'], '+.2f')}")
 
 
 def number(value: float) -> str:
