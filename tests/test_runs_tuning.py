@@ -54,8 +54,12 @@ def test_the_report_lists_every_run_and_names_the_choice_once_every_point_has_bo
             if point != GRID[-1] or seed == SEEDS[0]:  # the last point has one seed only
                 fake(point, seed, 0.5 + 0.1 * i, collapsed=(i == 2))
     lines = report(tmp_path, ("cnn-gru",))  # no choice yet, so no table of the runs at the chosen point
-    assert len(lines) == 2 + 2 * len(GRID) - 1 and not any("chosen" in line for line in lines)
-    assert sum("| yes |" in line for line in lines) == 2  # the collapsed point's two seeds
+    runs, points = lines[:lines.index("")], lines[lines.index("") + 1:]
+    assert len(runs) == 2 + 2 * len(GRID) - 1 and not any("chosen" in line for line in lines)
+    assert sum("| yes |" in line for line in runs) == 2  # the collapsed point's two seeds
+    # the rule's reading, for the points whose two seeds have finished: their mean, and the collapse
+    assert points[2:] == [f"| cnn-gru | {p.name} | 2 | {0.5 + 0.1 * i:.3f} | {'yes' if i == 2 else 'no'} |"
+                          for i, p in enumerate(GRID[:-1])]
     fake(GRID[-1], SEEDS[1], 0.5 + 0.1 * 3)
     lines = report(tmp_path, ("cnn-gru",))
     chosen = lines[lines.index("") - 1]

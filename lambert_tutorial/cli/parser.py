@@ -151,7 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="writes OUT/lr<lr>_B<B>/multitask/<model>/seed<S>/")
     p.add_argument("--models", nargs="+", choices=MODEL_NAMES, default=list(MODEL_NAMES), help="models to tune")
     p.add_argument("--jobs", type=positive_int, default=None, help="runs trained at once; default: one per core")
-    p.add_argument("--report-only", action="store_true", help="train nothing: the table of the finished runs")
+    p.add_argument("--report-only", action="store_true",
+                   help="train nothing: the table of the runs, the points' means and the choices")
 
     p = command(commands, "demo", "tokenize a real MiniGrid observation and run the three agents on it (seconds)",
                 "lambert-tutorial demo --env MiniGrid-GoToDoor-5x5-v0", cmd_demo)

@@ -268,7 +268,20 @@ def report(out: Path, models=MODEL_NAMES) -> list[str]:
         chosen = choice_of(out, model)
         if chosen is not None:
             lines.append(f"| **{model}: chosen** | **{chosen.lr:g}** | **{chosen.minibatch_size}** |" + " |" * 12)
-    return lines + followup_report(out, models)
+    return lines + point_report(out, models) + followup_report(out, models)
+
+
+def point_report(out: Path, models=MODEL_NAMES) -> list[str]:
+    """What the rule reads: per model and point whose seeds have all been evaluated, the mean over the seeds of the
+    return over the last 20%, and whether any seed collapsed; no point complete yet: no table."""
+    lines = ["", "| model | point | seeds | mean return, last 20% | a seed collapsed |", "|" + "---|" * 5]
+    for model in models:
+        for point, summaries in finished_summaries(out, model).items():
+            if len(summaries) == len(SEEDS):
+                mean = np.mean([s["last_return"] for s in summaries])
+                collapsed = "yes" if any(s["collapsed"] for s in summaries) else "no"
+                lines.append(f"| {model} | {point.name} | {len(summaries)} | {mean:.3f} | {collapsed} |")
+    return lines if len(lines) > 3 else []
 
 
 def followup_report(out: Path, models=MODEL_NAMES) -> list[str]:
