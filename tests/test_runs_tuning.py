@@ -28,26 +28,32 @@ def test_the_rule_takes_the_best_mean_skips_collapsed_points_and_breaks_ties_to_
     assert select({a: [summary(0.80)] * 2, b: [summary(0.795)] * 2, d: [summary(0.5)] * 2}) == b  # then larger B
 
 
-def test_the_report_lists_every_run_and_names_the_choice_once_every_point_has_both_seeds(tmp_path):
+def fake_run(out, directory, model, seed, level, collapsed=False):
+    """An evaluated multitask run of OUT/directory: 10 updates at return `level`, healthy unless `collapsed`."""
     import csv
     import json
 
-    from lambert_tutorial.runs.sweep import Job
-    from lambert_tutorial.runs.tuning import SETTING, report, run_dir_of
+    from lambert_tutorial.runs.directory import RunDir
+    from lambert_tutorial.runs.tuning import SETTING
 
     columns = ["update", "step", "return_mean", "wall_s", "repr_spread", "pi_spread", "value_spread", "mission_tv",
                "max_sublayer_norm", "kl_floor", "approx_kl", "entropy"]
+    run = RunDir.of(out / directory, SETTING, model, seed)
+    run.path.mkdir(parents=True)
+    spread = 0.0 if collapsed else 0.1
+    with open(run.log_file, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        writer.writerows([u, u * 8064, level, 60.0 * u, 1.0, spread, spread, 0.2, "", 0.0, 0.01, 1.0]
+                         for u in range(1, 11))
+    run.per_mission_file.write_text(json.dumps({"per_task": {"GoToDoor-5x5": {"gap": 0.5}}}))
+
+
+def test_the_report_lists_every_run_and_names_the_choice_once_every_point_has_both_seeds(tmp_path):
+    from lambert_tutorial.runs.tuning import report
 
     def fake(point, seed, level, collapsed=False):
-        run = run_dir_of(tmp_path, point, Job(SETTING, "cnn-gru", seed))
-        run.path.mkdir(parents=True)
-        spread = 0.0 if collapsed else 0.1
-        with open(run.log_file, "w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(columns)
-            writer.writerows([u, u * 8064, level, 60.0 * u, 1.0, spread, spread, 0.2, "", 0.0, 0.01, 1.0]
-                             for u in range(1, 11))
-        run.per_mission_file.write_text(json.dumps({"per_task": {"GoToDoor-5x5": {"gap": 0.5}}}))
+        fake_run(tmp_path, point.name, "cnn-gru", seed, level, collapsed)
 
     for i, point in enumerate(GRID):
         for seed in SEEDS:
@@ -81,6 +87,29 @@ def test_at_each_chosen_point_the_time_limit_is_run_both_ways_and_transfer_with_
         ("lr0.0003_B576", 100), ("lr0.0003_B576_reset", 100)} and FOLLOWUP_SEEDS["bert"] == (100,)
     reset = [t for t in transfer if t.directory.endswith("_reset")]
     assert all(t.job.setting == "transfer" and t.overrides[-1] == "transfer_value_head=reset" for t in reset)
+
+
+def test_where_w_o_ml_chooses_other_values_it_is_also_bootstrapped_at_the_first_sweeps_where_it_collapsed(tmp_path):
+    from lambert_tutorial.runs.tuning import BOOTSTRAP, COLLAPSE_CHECK, FIRST_SWEEP, followup_tasks, report
+
+    model, seed = COLLAPSE_CHECK
+    assert (model, FIRST_SWEEP) == ("lambert-noml", Point(1e-3, 144)) and seed in SEEDS
+    check = (FIRST_SWEEP.name + BOOTSTRAP, seed)
+    multitask, transfer = followup_tasks({model: Point(3e-4, 144)})
+    assert [(t.directory, t.job.seed) for t in multitask] == [("lr0.0003_B144_bootstrap", 100), check]
+    assert multitask[-1].overrides == ("ppo.lr=0.001", "ppo.minibatch_size=144", "ppo.time_limit=bootstrap")
+    assert all(t.directory.startswith("lr0.0003_B144") for t in transfer)  # no transfer from the check
+    multitask, _ = followup_tasks({model: FIRST_SWEEP})  # chosen there: the follow-up is the check, once
+    assert [(t.directory, t.job.seed) for t in multitask] == [check]
+    assert followup_tasks({"lambert": Point(3e-4, 144)})[0][-1].job.model == "lambert"  # only w/o ML's
+
+    for i, point in enumerate(GRID):  # w/o ML's grid, lr 3e-4 with B 144 the best; the check evaluated
+        for s in SEEDS:
+            fake_run(tmp_path, point.name, model, s, 0.9 if i == 0 else 0.5)
+    fake_run(tmp_path, check[0], model, seed, 0.2, collapsed=True)
+    lines = report(tmp_path, (model,))
+    assert lines[-2:] == ["| lambert-noml | lr0.0003_B144 | 100 | 0.900 | — | — | — | — | — |",
+                          "| lambert-noml | lr0.001_B144 | 100 | 0.500 | 0.200 | — | — | — | — |"]
 
 
 def test_a_reset_transfer_finds_the_chosen_points_multitask_runs_through_a_relative_link(tmp_path):

@@ -19,6 +19,7 @@ import torch
 from tqdm.auto import tqdm
 
 from lambert_tutorial.agents import MODEL_NAMES, MODELS
+from lambert_tutorial.config import PPOConfig
 from lambert_tutorial.health import is_collapsed
 from lambert_tutorial.runs.lock import RunError
 from lambert_tutorial.runs.directory import RunDir
@@ -35,6 +36,9 @@ TIE = 0.01  # mean returns closer than this are a tie: the lower lr wins, then t
 EVAL_EPISODES = 1000
 FOLLOWUP_SEEDS = {"cnn-gru": (100, 101, 102), "bert": (100,)}  # the time limit and transfer at the chosen point
 BOOTSTRAP, RESET = "_bootstrap", "_reset"  # the follow-ups' directories: <point>_bootstrap, <point>_reset
+# Whether the time limit made the first sweep's w/o ML collapse (at the values tuned on lamBERT alone, with the
+# limit bootstrapped): this model and seed bootstrapped there too, beside the grid's run of it as a termination.
+COLLAPSE_CHECK = ("lambert-noml", 100)
 
 
 @dataclass(frozen=True, order=True)
@@ -52,6 +56,7 @@ class Point:
 
 
 GRID = tuple(Point(lr, b) for b in MINIBATCHES for lr in LRS)  # in the order trained
+FIRST_SWEEP = Point(PPOConfig.lr, PPOConfig.minibatch_size)  # the first sweep's values, for every model
 
 
 def tuning_jobs(models=MODEL_NAMES, seeds=SEEDS) -> list[tuple[Point, Job]]:
@@ -86,7 +91,7 @@ def followup_tasks(chosen: dict[str, Point]) -> tuple[list[Task], list[Task]]:
     """What the protocol measures at each model's chosen point, in two rounds (multitask runs, then the transfer
     runs that start from them): the time limit bootstrapped (<point>_bootstrap), and transfer with the multitask
     critic carried over (<point>/transfer) and reset (<point>_reset/transfer). CNN+GRU on three seeds, the
-    BERT models on one."""
+    BERT models on one. And COLLAPSE_CHECK's run bootstrapped at FIRST_SWEEP, where its chosen point is another."""
     multitask, transfer = [], []
     for model, point in chosen.items():
         for seed in followup_seeds(model):
@@ -97,6 +102,10 @@ def followup_tasks(chosen: dict[str, Point]) -> tuple[list[Task], list[Task]]:
             transfer.append(Task(point.name, Job("transfer", model, seed), point.overrides))
             transfer.append(Task(point.name + RESET, Job("transfer", model, seed),
                                  (*point.overrides, "transfer_value_head=reset")))
+    model, seed = COLLAPSE_CHECK
+    if chosen.get(model, FIRST_SWEEP) != FIRST_SWEEP:
+        multitask.append(Task(FIRST_SWEEP.name + BOOTSTRAP, Job(SETTING, model, seed),
+                              (*FIRST_SWEEP.overrides, "ppo.time_limit=bootstrap")))
     return multitask, transfer
 
 
@@ -285,28 +294,25 @@ def point_report(out: Path, models=MODEL_NAMES) -> list[str]:
 
 
 def followup_report(out: Path, models=MODEL_NAMES) -> list[str]:
-    """The runs at each chosen point: the time limit as a termination against bootstrapped (multitask, the return
-    over the last 20%), and transfer with the critic carried against reset (the mean return over the budget and
-    over its last 20%), per seed; runs not trained yet are left out."""
+    """The follow-up runs (followup_tasks), a row per model, point and seed: the time limit as a termination against
+    bootstrapped (multitask, the return over the last 20%), and transfer with the critic carried against reset (the
+    mean return over the budget and over its last 20%); "—" for a run not evaluated yet, or not part of the row."""
     lines = ["", "| model | point | seed | multitask: terminal | bootstrap | transfer, whole budget: carry | reset | "
              "transfer, last 20%: carry | reset |", "|" + "---|" * 9]
-    for model in models:
-        point = choice_of(out, model)
-        if point is None:
-            continue
-        for seed in followup_seeds(model):
-            cells = []
-            for directory in (point.name, point.name + BOOTSTRAP):
-                run = RunDir.of(Path(out) / directory, SETTING, model, seed)
-                cells.append(f"{run_summary(run)['last_return']:.3f}" if run.per_mission_file.exists() else "—")
-            transfer = {}
-            for directory in (point.name, point.name + RESET):
-                run = RunDir.of(Path(out) / directory, "transfer", model, seed)
-                rows = log_rows(run) if run.per_mission_file.exists() else []
-                returns = [r["return_mean"] for r in rows if not math.isnan(r["return_mean"])]
-                last = returns[-max(1, round(LAST_SHARE * len(returns))):]
-                transfer[directory] = (f"{np.mean(returns):.3f}", f"{np.mean(last):.3f}") if returns else ("—", "—")
-            carry, reset = transfer[point.name], transfer[point.name + RESET]
-            lines.append(f"| {model} | {point.name} | {seed} | {cells[0]} | {cells[1]} | {carry[0]} | {reset[0]} | "
-                         f"{carry[1]} | {reset[1]} |")
+    multitask, _ = followup_tasks(chosen_points(out, models))
+    for task in (t for t in multitask if t.directory.endswith(BOOTSTRAP)):
+        point, (_, model, seed) = task.directory.removesuffix(BOOTSTRAP), task.job
+        cells = []
+        for directory in (point, point + BOOTSTRAP):
+            run = RunDir.of(Path(out) / directory, SETTING, model, seed)
+            cells.append(f"{run_summary(run)['last_return']:.3f}" if run.per_mission_file.exists() else "—")
+        for directory in (point, point + RESET):
+            run = RunDir.of(Path(out) / directory, "transfer", model, seed)
+            rows = log_rows(run) if run.per_mission_file.exists() else []
+            returns = [r["return_mean"] for r in rows if not math.isnan(r["return_mean"])]
+            last = returns[-max(1, round(LAST_SHARE * len(returns))):]
+            cells += [f"{np.mean(returns):.3f}", f"{np.mean(last):.3f}"] if returns else ["—", "—"]
+        terminal, bootstrap, carry, carry_last, reset, reset_last = cells
+        lines.append(f"| {model} | {point} | {seed} | {terminal} | {bootstrap} | {carry} | {reset} | {carry_last} | "
+                     f"{reset_last} |")
     return lines if len(lines) > 3 else []  # no model has a choice yet: no table
