@@ -248,7 +248,11 @@ def finished_summaries(out: Path, model: str) -> dict[Point, list[dict]]:
 
 def choice_of(out: Path, model: str) -> Point | None:
     """The rule's choice for `model`, once every point of its grid has both seeds evaluated; else None."""
-    found = finished_summaries(out, model)
+    return choice_from(finished_summaries(out, model))
+
+
+def choice_from(found: dict[Point, list[dict]]) -> Point | None:
+    """select() on finished_summaries, once every point has all its seeds; else None."""
     complete = len(found) == len(GRID) and all(len(v) == len(SEEDS) for v in found.values())
     return select(found) if complete else None
 
@@ -259,6 +263,7 @@ def report(out: Path, models=MODEL_NAMES) -> list[str]:
     lines = ["| model | lr | B | seed | updates | return, last 20% | gap (evaluate) | collapsed | repr spread | "
              "pi spread | mission TV | max sublayer norm | kl floor | approx_kl | wall h |", "|" + "---|" * 15]
     number = lambda v: "—" if v is None or math.isnan(v) else f"{v:.2g}"
+    found = {model: finished_summaries(out, model) for model in models}
     for model in models:
         for point in GRID:
             for seed in SEEDS:
@@ -274,18 +279,19 @@ def report(out: Path, models=MODEL_NAMES) -> list[str]:
                              "repr_spread", "pi_spread", "mission_tv", "max_sublayer_norm", "kl_floor", "approx_kl")),
                          f"{s['wall_s'] / 3600:.2f}"]
                 lines.append("| " + " | ".join(map(str, cells)) + " |")
-        chosen = choice_of(out, model)
+        chosen = choice_from(found[model])
         if chosen is not None:
             lines.append(f"| **{model}: chosen** | **{chosen.lr:g}** | **{chosen.minibatch_size}** |" + " |" * 12)
-    return lines + point_report(out, models) + followup_report(out, models)
+    return lines + point_report(found) + followup_report(out, models)
 
 
-def point_report(out: Path, models=MODEL_NAMES) -> list[str]:
-    """What the rule reads: per model and point whose seeds have all been evaluated, the mean over the seeds of the
-    return over the last 20%, and whether any seed collapsed; no point complete yet: no table."""
+def point_report(found: dict[str, dict[Point, list[dict]]]) -> list[str]:
+    """What the rule reads: per model and point whose seeds have all been evaluated (`found`: finished_summaries by
+    model), the mean over the seeds of the return over the last 20%, and whether any seed collapsed; no point
+    complete yet: no table."""
     lines = ["", "| model | point | seeds | mean return, last 20% | a seed collapsed |", "|" + "---|" * 5]
-    for model in models:
-        for point, summaries in finished_summaries(out, model).items():
+    for model, points in found.items():
+        for point, summaries in points.items():
             if len(summaries) == len(SEEDS):
                 mean = np.mean([s["last_return"] for s in summaries])
                 collapsed = "yes" if any(s["collapsed"] for s in summaries) else "no"
