@@ -3,7 +3,8 @@
 Two probes of the mission's color word ('fetch a *yellow* ball'): how much the policy moves when the word is
 swapped for another color (`color_word_sensitivity`), and whether the mask-prediction head recovers the word
 when it is masked and the named object is in view (`color_word_recovery`), which needs vision and language read
-together: the word itself is gone, only the image shows which color the named kind of object has.
+together: the word itself is gone, only the image shows which color the named kind of object has. Beside the head,
+a reader blind to the kind (it guesses among the colors in view) says how much of that the colors alone give.
 """
 
 from __future__ import annotations
@@ -73,6 +74,31 @@ def predict_masked(agent, tokens: TokenBatch, tokenizer: Tokenizer, positions: t
     return out.mlm_logits[rows.to(device), positions.to(device)].softmax(-1).cpu()
 
 
+SCENERY = tuple(OBJECT_TO_IDX[t] for t in ("unseen", "empty", "wall", "floor"))  # cells that hold no object or door
+
+
+def colors_in_view(image: np.ndarray) -> set[int]:
+    """The colors (MiniGrid indices) of the objects and doors in a view (7, 7, 3)."""
+    return set(image[..., 1][~np.isin(image[..., 0], SCENERY)].tolist())
+
+
+def kind_blind_accuracy(image: np.ndarray, mission: str) -> float:
+    """How often a reader that ignores the named kind recovers the color word: it guesses uniformly among the colors
+    of the objects and doors in view (among all six when there are none)."""
+    seen, color = colors_in_view(image), COLOR_TO_IDX[mission.split()[-2]]
+    if not seen:
+        return 1 / len(COLOR_NAMES)
+    return 1 / len(seen) if color in seen else 0.0
+
+
+def another_kind_in_view(image: np.ndarray, mission: str) -> bool:
+    """The view also shows an object or door of another kind and another color than the named one: there, only a
+    reader that knows which kind the mission names can tell the two colors apart."""
+    *_, color, kind = mission.split()
+    other = ~np.isin(image[..., 0], SCENERY) & (image[..., 0] != OBJECT_TO_IDX[kind])
+    return bool((other & (image[..., 1] != COLOR_TO_IDX[color])).any())
+
+
 def named_object_in_view(image: np.ndarray, mission: str) -> bool:
     """The view (7, 7, 3) shows an object of the mission's type and color, and none of that type in another
     color: the masked color word can then be read off the image."""
@@ -85,8 +111,11 @@ def color_word_recovery(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], n
                         seed: int = 2) -> dict:
     """Mask the mission's color word and ask the mask-prediction head for it, among the six color words:
     accuracy and mean probability of the true word, where the named object is in view (the image tells the
-    answer) and where it is not (nothing does: chance is 1/6 by accuracy). A head that grounds words in the
-    image does better in view than out of it."""
+    answer) and where it is not (nothing does: chance is 1/6 by accuracy), and, among the first, where an object or
+    door of another kind and color is in view too (`another_kind_in_view`). Each beside `kind_blind`, the accuracy
+    of a reader that guesses among the colors in view (`kind_blind_accuracy`). A head that grounds words in the
+    image does better in view than out of it; one that knows which kind is named beats the kind-blind reader where
+    another kind is in view."""
     images, missions = random_walk(env_ids, n_obs, seed)
     tokens = tokenizer.encode(images, missions)
     at = torch.tensor([color_word_position(tokenizer, m) for m in missions])
@@ -95,16 +124,13 @@ def color_word_recovery(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], n
     correct = probs.argmax(1) == truth
     p_true = probs[torch.arange(n_obs), truth] / probs.sum(1)  # renormalised over the color words
     in_view = torch.tensor([named_object_in_view(i, m) for i, m in zip(images, missions)])
-    result = {}
-    for name, where in (("in_view", in_view), ("not_in_view", ~in_view)):
-        n = int(where.sum())
-        result[name] = {"observations": n,
-                        "accuracy": float(correct[where].float().mean()) if n else float("nan"),
-                        "p_true": float(p_true[where].mean()) if n else float("nan")}
-    return result
-
-
-SCENERY = tuple(OBJECT_TO_IDX[t] for t in ("unseen", "empty", "wall", "floor"))  # cells that hold no object or door
+    beside = in_view & torch.tensor([another_kind_in_view(i, m) for i, m in zip(images, missions)])
+    blind = torch.tensor([kind_blind_accuracy(i, m) for i, m in zip(images, missions)])
+    mean = lambda values, where: float(values[where].float().mean()) if where.any() else float("nan")
+    return {name: {"observations": int(where.sum()), "accuracy": mean(correct, where), "p_true": mean(p_true, where),
+                   "kind_blind": mean(blind, where)}
+            for name, where in (("in_view", in_view), ("not_in_view", ~in_view),
+                                ("in_view_beside_another_kind", beside))}
 
 
 def attention_peaks(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], layer: int = 1, n_obs: int = 1000,

@@ -1,4 +1,5 @@
-"""The grounding probes: the masked color word is recovered by a head that reads the image, and not by chance."""
+"""The grounding probes: the masked color word is recovered by a head that reads the image, and not by chance, and
+the kind-blind reader that a head must beat to show it knows which kind the noun names."""
 
 import numpy as np
 import pytest
@@ -9,7 +10,8 @@ from torch import nn
 from lambert_tutorial.agents import AgentOutput, make_agent
 from lambert_tutorial.config import quick
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, N_ACTIONS
-from lambert_tutorial.grounding import color_word_position, color_word_recovery, named_object_in_view, predict_masked
+from lambert_tutorial.grounding import (another_kind_in_view, color_word_position, color_word_recovery,
+                                       kind_blind_accuracy, named_object_in_view, predict_masked)
 from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
 
 TASKS = (FETCH, GOTO_DOOR)
@@ -53,6 +55,17 @@ def test_the_named_object_is_in_view_only_when_the_image_settles_its_color():
     assert not named_object_in_view(view_with((1, 2, "ball", "blue")), mission)
 
 
+def test_the_kind_blind_reader_guesses_among_the_colors_of_the_objects_and_doors_in_view():
+    mission = "fetch a yellow ball"
+    two = view_with((1, 2, "ball", "yellow"), (4, 4, "key", "green"), (0, 0, "wall", "grey"))
+    assert kind_blind_accuracy(two, mission) == 0.5 and another_kind_in_view(two, mission)  # walls are no guess
+    assert kind_blind_accuracy(view_with((1, 2, "ball", "yellow"), (4, 4, "key", "yellow")), mission) == 1.0
+    assert kind_blind_accuracy(view_with((1, 2, "ball", "blue")), mission) == 0.0
+    assert kind_blind_accuracy(view_with(), mission) == pytest.approx(1 / len(IDX_TO_COLOR))
+    assert not another_kind_in_view(view_with((1, 2, "ball", "yellow"), (4, 4, "key", "yellow")), mission)  # one color
+    assert not another_kind_in_view(view_with((1, 2, "ball", "yellow"), (3, 3, "ball", "red")), mission)  # one kind
+
+
 def test_predict_masked_masks_the_asked_position_and_returns_a_distribution():
     tokenizer = Tokenizer()
     missions = ["fetch a yellow ball", "go to the red door"]
@@ -72,6 +85,9 @@ def test_a_head_that_reads_the_image_recovers_the_word_in_view_and_an_untrained_
     reads = color_word_recovery(ImageReadingHead(tokenizer), tokenizer, TASKS, n_obs=400)
     assert reads["in_view"]["observations"] > 40 and reads["not_in_view"]["observations"] > 40
     assert reads["in_view"]["accuracy"] == 1.0 and reads["in_view"]["p_true"] == pytest.approx(1.0)
+    beside = reads["in_view_beside_another_kind"]  # two colors in view at least: the kind-blind reader at 1/2 or less
+    assert beside["observations"] > 10 and beside["accuracy"] == 1.0 and beside["kind_blind"] <= 0.5
+    assert reads["in_view"]["kind_blind"] > beside["kind_blind"]
     torch.manual_seed(0)
     untrained = color_word_recovery(make_agent(quick("multitask", "lambert").model, tokenizer).eval(), tokenizer,
                                     TASKS, n_obs=400)
