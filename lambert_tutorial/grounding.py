@@ -139,7 +139,9 @@ def attention_peaks(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], layer
     per head, how often its most-attended type token is an object or door cell, its most-attended color token is
     the cell of the named object, and its most-attended word is the color word, each beside the rate a head
     attending uniformly at random would give (chance). Observations of a random walk; each rate counts only those
-    where it can be hit (an object or door in view; the named object in view)."""
+    where it can be hit (an object or door in view; the named object in view). A color head that peaks on objects
+    and doors but not on the named one among them hits it at `random_object`: the rate of a head that peaks on a
+    cell of a random object or door in view (the paper's "high only for the yellow ball" must beat it)."""
     images, missions = random_walk(env_ids, n_obs, seed)
     tokens = tokenizer.encode(images, missions)
     with torch.no_grad():
@@ -165,6 +167,7 @@ def attention_peaks(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], layer
                                    "observations": int(has_thing.sum())},
         "color_on_named_object": {"per_head": hit(named, color_peak)[has_named].float().mean(0).tolist(),
                                   "chance": float(named[has_named].float().mean()),
+                                  "random_object": float((named.sum(1) / thing.sum(1).clamp(min=1))[has_named].mean()),
                                   "observations": int(has_named.sum())},
         "word_on_color_word": {"per_head": word_rows.float().mean(0).tolist(),
                                "chance": float(np.mean([1 / len(m.split()) for m in missions])),

@@ -145,6 +145,42 @@ def test_attention_peaks_counts_where_each_head_looks():
     assert peaks["layer"] == 2
 
 
+class ColorAttention(torch.nn.Module):
+    """Scripted attention: [CLS] of every head peaks on the color token of one object or door cell in view, the
+    named object's (`named`), or one drawn at random."""
+
+    def __init__(self, named: bool):
+        super().__init__()
+        self.named, self.generator = named, torch.Generator().manual_seed(0)
+
+    def forward(self, tokens, need_mlm=False, need_weights=False, read_out=None) -> AgentOutput:
+        ids, tok = tokens.input_ids, Tokenizer()
+        b, length = ids.shape
+        attention = torch.full((b, 4, length, length), 1e-6)
+        for i, row in enumerate(ids):
+            types, colors = row[1:1 + N_CELLS] - tok.type_offset, row[1 + N_CELLS:1 + 2 * N_CELLS]
+            things = [k for k in range(N_CELLS) if int(types[k]) not in SCENERY]
+            words = [tok.vocab[int(t)] for t in row[tok.language_start:] if int(t) >= tok.first_regular_id]
+            if self.named:  # the cells of the mission's kind and color ('fetch a yellow ball')
+                things = [k for k in things if tok.vocab[int(row[1 + k])] == f"type:{words[-1]}"
+                          and tok.vocab[int(colors[k])] == f"color:{words[-2]}"]
+            if things:
+                k = things[int(torch.randint(len(things), (1,), generator=self.generator))]
+                attention[i, :, 0, 1 + N_CELLS + k] = 1.0
+        return AgentOutput(torch.zeros(b, N_ACTIONS), torch.zeros(b), attentions=[attention] * 3)
+
+
+def test_a_color_head_on_a_random_object_hits_the_named_one_at_the_random_object_rate_and_only_a_named_head_beats_it():
+    random_head = attention_peaks(ColorAttention(named=False), Tokenizer(), (FETCH, GOTO_DOOR), n_obs=600)
+    color = random_head["color_on_named_object"]
+    n, rate = color["observations"], color["random_object"]
+    assert n > 100 and color["chance"] < 0.1 < rate < 0.9
+    for hit in color["per_head"]:  # within 4 binomial standard deviations of the expected rate
+        assert abs(hit - rate) < 4 * (rate * (1 - rate) / n) ** 0.5
+    named_head = attention_peaks(ColorAttention(named=True), Tokenizer(), (FETCH, GOTO_DOOR), n_obs=600)
+    assert named_head["color_on_named_object"]["per_head"] == [1.0] * 4
+
+
 def test_the_attention_rows_need_a_finished_run_and_compare_with_the_untrained_network(tmp_path, monkeypatch):
     cfg = preset_config("quick", "multitask", "lambert", 0)
     assert all(c.verdict == UNTESTED for c in claims.attention_claims(tmp_path))
@@ -162,6 +198,15 @@ def test_the_attention_rows_need_a_finished_run_and_compare_with_the_untrained_n
     assert [c.verdict for c in rows] == [HOLDS] * 3 and "best head 2: 0.90 [0.88, 0.92]" in rows[0].ours
     observations[0] = 10  # 9 of 10 against 6 of 10: inside the binomial intervals
     assert [c.verdict for c in claims.attention_claims(tmp_path)] == [LEVEL] * 3
+    observations[0], random_object = 1000, {"color_on_named_object": 0.95}  # a head on a random object does better
+
+    def peaks_with_a_random_object(agent, tokenizer, env_ids, layer):
+        return {k: {**v, **({"random_object": random_object[k]} if k in random_object else {})}
+                for k, v in fake_peaks(agent, tokenizer, env_ids, layer).items()}
+
+    monkeypatch.setattr(claims, "attention_peaks", peaks_with_a_random_object)
+    rows = claims.attention_claims(tmp_path)
+    assert [c.verdict for c in rows] == [HOLDS, FAILS, HOLDS] and "a random object or door 0.95" in rows[1].ours
     assert not all(torch.equal(a, b) for a, b in zip(calls[0].state_dict().values(), calls[1].state_dict().values()))
 
 

@@ -195,8 +195,9 @@ def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
     """Three rows, one per kind of head of Fig. 6."""
     claims = [f"Attention (Fig. 6, layer {layer + 1}): {text}" for text in ATTENTION_KINDS.values()]
     rule = ("holds if the best head of the finished multitask lamBERT (seed 0) peaks there more often than the best "
-            "head of the same network untrained and than chance, its 95% Clopper-Pearson interval over the "
-            "observations of a random walk above both; does not hold if below the untrained one's; level otherwise")
+            "head of the same network untrained and than chance (for the color head also than a head that peaks on "
+            "a random object or door in view), its 95% Clopper-Pearson interval over the observations of a random "
+            "walk above them; does not hold if below the untrained one's (or the random object's); level otherwise")
     runs = seed_dirs(root, "multitask").get("lambert")
     if not runs or not runs[0].is_finished():
         return [missing(c, rule, "the finished multitask lamBERT") for c in claims]
@@ -209,10 +210,12 @@ def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
         heads, n, chance = trained[kind]["per_head"], trained[kind]["observations"], trained[kind]["chance"]
         best, ref = max(heads), max(before[kind]["per_head"])
         (low, high), (ref_low, ref_high) = rate_interval(best, n), rate_interval(ref, before[kind]["observations"])
+        blind = trained[kind].get("random_object", 0.0)  # a head blind to which object is named
         ours = (f"best head {heads.index(best) + 1}: {with_interval(best, (low, high))} of {n} observations "
-                f"(untrained best {with_interval(ref, (ref_low, ref_high))}, chance {chance:.2f})")
-        above = low > max(ref_high, chance)
-        rows.append(Claim(claim, ours, rule, HOLDS if above else FAILS if high < ref_low else LEVEL))
+                f"(untrained best {with_interval(ref, (ref_low, ref_high))}, chance {chance:.2f}"
+                + (f", a random object or door {blind:.2f})" if blind else ")"))
+        above = low > max(ref_high, chance, blind)
+        rows.append(Claim(claim, ours, rule, HOLDS if above else FAILS if high < max(ref_low, blind) else LEVEL))
     return rows
 
 
