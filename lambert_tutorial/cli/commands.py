@@ -92,6 +92,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     layers = ", ".join(f"{w:.2f}" for w in word["cls_attention_by_layer"]) or "-"
     print(f"the color word: swapped for another, pi(.|o) changes by {word['policy_tv']:.3f} (total variation); "
           f"[CLS] attention on it per layer: {layers}")
+    if "mask_head" in word:
+        print("masked, the mask head recovers it (accuracy; a reader blind to the named kind):",
+              ", ".join(f"{where.replace('_', ' ')} {r['accuracy']:.2f} ({r['kind_blind']:.2f}) of {r['observations']}"
+                        for where, r in word["mask_head"].items()))
     print(f"wrote {RunDir(args.run).per_mission_file}")
     return 0
 
