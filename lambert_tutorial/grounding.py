@@ -77,9 +77,14 @@ def predict_masked(agent, tokens: TokenBatch, tokenizer: Tokenizer, positions: t
 SCENERY = tuple(OBJECT_TO_IDX[t] for t in ("unseen", "empty", "wall", "floor"))  # cells that hold no object or door
 
 
+def things_in_view(image: np.ndarray) -> np.ndarray:
+    """(7, 7) bool: the cells of a view (7, 7, 3) that hold an object or a door."""
+    return ~np.isin(image[..., 0], SCENERY)
+
+
 def colors_in_view(image: np.ndarray) -> set[int]:
     """The colors (MiniGrid indices) of the objects and doors in a view (7, 7, 3)."""
-    return set(image[..., 1][~np.isin(image[..., 0], SCENERY)].tolist())
+    return set(image[..., 1][things_in_view(image)].tolist())
 
 
 def kind_blind_accuracy(image: np.ndarray, mission: str) -> float:
@@ -95,7 +100,7 @@ def another_kind_in_view(image: np.ndarray, mission: str) -> bool:
     """The view also shows an object or door of another kind and another color than the named one: there, only a
     reader that knows which kind the mission names can tell the two colors apart."""
     *_, color, kind = mission.split()
-    other = ~np.isin(image[..., 0], SCENERY) & (image[..., 0] != OBJECT_TO_IDX[kind])
+    other = things_in_view(image) & (image[..., 0] != OBJECT_TO_IDX[kind])
     return bool((other & (image[..., 1] != COLOR_TO_IDX[color])).any())
 
 

@@ -139,9 +139,9 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert {"repr_spread", "pi_spread", "value_spread", "kl_floor", "collapsed"} <= set(health)
     assert health["collapsed"] is False and "max_sublayer_norm" not in health  # CNN+GRU has no sublayers
     assert "mask_head" not in per_mission["color_word"]  # nor a mask-prediction head
-    head = json.loads((tmp_path / "multitask" / "lambert" / "seed0" / "per_mission.json").read_text())["color_word"]
-    assert set(head["mask_head"]) == {"in_view", "not_in_view", "in_view_beside_another_kind"}
-    recovered = head["mask_head"]  # the kind-blind reader: at most 1/2 where two colors are in view
+    lambert = json.loads((tmp_path / "multitask" / "lambert" / "seed0" / "per_mission.json").read_text())
+    recovered = lambert["color_word"]["mask_head"]  # the kind-blind reader: at most 1/2 where two colors are in view
+    assert set(recovered) == {"in_view", "not_in_view", "in_view_beside_another_kind"}
     assert recovered["in_view_beside_another_kind"]["kind_blind"] <= 0.5 < recovered["in_view"]["kind_blind"]
     assert set(per_mission["per_phrase"]) <= {"go to the", "get a", "go get a", "fetch a", "go fetch a",
                                               "you must fetch a"}
