@@ -228,3 +228,21 @@ def test_transfer_untested_names_what_is_missing_first_the_transfer_runs_then_th
     c = claims.transfer_claim(tmp_path)
     assert c.verdict == UNTESTED and c.ours == "runs missing: scratch runs of every model, to the transfer budget " \
                                                "of 201,600 steps"
+
+
+def test_claims_beside_another_sweep_prints_each_verdict_on_both_and_whether_it_changed(tmp_path, capsys):
+    from lambert_tutorial.cli.parser import main
+
+    before, after = tmp_path / "before", tmp_path / "after"
+    for root, cnn_gru in ((before, 0.8), (after, 0.65)):  # CNN+GRU above lamBERT before, below it after
+        for model, level in (("lambert", 0.7), ("lambert-noml", 0.6), ("cnn-gru", cnn_gru)):
+            fake_run(root, "multitask", model, 0, [level] * 100)
+    assert main(["claims", "--runs", str(after), "--beside", str(before)]) == 0
+    printed = capsys.readouterr().out.split("\n\n")
+    assert printed[0].splitlines() == claims_table(after)  # the table of --runs comes first, as without --beside
+    beside = printed[1].splitlines()
+    assert beside[0] == f"| claim (paper) | {before} | {after} | changed |" and len(beside) == 2 + 8
+    assert row_of(beside, "600–800k").endswith(f"| **{FAILS}** | **{HOLDS}** | yes |")
+    assert row_of(beside, "From scratch").endswith(f"| **{UNTESTED}** | **{UNTESTED}** | no |")
+    with pytest.raises(ValueError, match="different claims"):
+        claims.verdicts_beside(claims.all_claims(after)[:-1], claims.all_claims(before), ("a", "b"))

@@ -233,7 +233,22 @@ def all_claims(root: Path) -> list[Claim]:
     return found
 
 
+def table_of(claims: list[Claim]) -> list[str]:
+    """The markdown table of judged claims: the paper's claim, our numbers, the verdict, its rule."""
+    lines = ["| claim (paper) | ours | verdict | rule |", "|---|---|---|---|"]
+    return lines + [f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.rule} |" for c in claims]
+
+
 def claims_table(root: Path) -> list[str]:
     """The markdown table of every claim against the runs under `root`."""
-    lines = ["| claim (paper) | ours | verdict | rule |", "|---|---|---|---|"]
-    return lines + [f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.rule} |" for c in all_claims(root)]
+    return table_of(all_claims(root))
+
+
+def verdicts_beside(claims: list[Claim], before: list[Claim], names: tuple[str, str]) -> list[str]:
+    """A markdown table of each claim's verdict on two sweeps, `before` first (names: theirs, in that order), and
+    whether it changed: what re-running the sweep under other values did to the paper's claims."""
+    if [c.claim for c in before] != [c.claim for c in claims]:
+        raise ValueError("the two sweeps were judged on different claims")
+    lines = [f"| claim (paper) | {names[0]} | {names[1]} | changed |", "|---|---|---|---|"]
+    return lines + [f"| {c.claim} | **{b.verdict}** | **{c.verdict}** | {'yes' if b.verdict != c.verdict else 'no'} |"
+                    for b, c in zip(before, claims)]

@@ -149,9 +149,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_claims(args: argparse.Namespace) -> int:
-    from lambert_tutorial.analysis.claims import claims_table
+    from lambert_tutorial.analysis.claims import all_claims, table_of, verdicts_beside
 
-    print("\n".join(claims_table(args.runs)))
+    claims = all_claims(args.runs)
+    print("\n".join(table_of(claims)))
+    if args.beside is not None:
+        names = (str(args.beside), str(args.runs))
+        print("\n" + "\n".join(verdicts_beside(claims, all_claims(args.beside), names)))
     return 0
 
 

@@ -124,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
                 "bootstrap intervals over seeds) and a verdict by a stated rule", "lambert-tutorial claims --runs "
                 "results/small", cmd_claims)
     p.add_argument("--runs", type=existing_dir, required=True, help="a sweep's directory (OUT of reproduce)")
+    p.add_argument("--beside", type=existing_dir, metavar="DIR", help="another sweep's directory: also print each "
+                   "claim's verdict on DIR beside its verdict on --runs, and whether it changed")
 
     p = command(commands, "tables", "the per-seed result tables of a sweep (markdown, each under its <!-- table NAME "
                 "--> line, as the README holds them): evaluate's figures, curve points and wall times of every "
