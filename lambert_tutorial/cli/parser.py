@@ -125,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
                 "results/small", cmd_claims)
     p.add_argument("--runs", type=existing_dir, required=True, help="a sweep's directory (OUT of reproduce)")
     p.add_argument("--beside", type=existing_dir, metavar="DIR", help="another sweep's directory: also print each "
-                   "claim's verdict on DIR beside its verdict on --runs, and whether it changed")
+                   "claim's verdict on DIR beside its verdict on --runs, and whether it changed (default: --runs alone)")
 
     p = command(commands, "tables", "the per-seed result tables of a sweep (markdown, each under its <!-- table NAME "
                 "--> line, as the README holds them): evaluate's figures, curve points and wall times of every "
