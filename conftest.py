@@ -1,8 +1,13 @@
-"""Test-wide settings: a home of the tests' own, quick notebooks, and one thread per process.
+"""Test-wide settings: a home and a temporary directory of the tests' own, quick notebooks, one thread per process.
 
-Nothing under the user's home is read or written by a test: HOME is a new empty directory for the whole test run
+Nothing under the user's home is read or written by a test: HOME is a new empty directory for each test process
 (subprocesses and notebook kernels inherit it), and the variables that would point elsewhere (XDG_*, MPLCONFIGDIR,
 JUPYTER_*, IPYTHONDIR) are unset so that matplotlib's, Jupyter's and Ray's files follow it there.
+
+Nothing a test writes outlives the test run: the first pytest process (xdist's controller, or a plain run) makes one
+directory, points TMPDIR at it for itself, its workers, their subprocesses and the notebook kernels, and removes it
+at exit. The kernels need it most: nbval stops each one with SIGKILL, so the temporary runs a quick notebook removes
+at exit (notebook.py) would stay behind in the system's temporary directory, some 100 MB a test run.
 
 Tests, their subprocesses and the notebook kernels run tiny batches, where a second thread buys nothing, and two
 processes with two spinning threads each on two cores slow each other down many times over.
@@ -13,8 +18,13 @@ import os
 import shutil
 import tempfile
 
-HOME = tempfile.mkdtemp(prefix="lambert-tests-home-")
-atexit.register(shutil.rmtree, HOME, ignore_errors=True)
+if "LAMBERT_TESTS_TMP" not in os.environ:  # the first pytest process of the run; its workers inherit these
+    os.environ["LAMBERT_TESTS_SYSTEM_TMP"] = tempfile.gettempdir()  # for paths that must stay short (Ray's sockets)
+    os.environ["LAMBERT_TESTS_TMP"] = tempfile.mkdtemp(prefix="lambert-tests-")
+    atexit.register(shutil.rmtree, os.environ["LAMBERT_TESTS_TMP"], ignore_errors=True)
+os.environ["TMPDIR"] = os.environ["LAMBERT_TESTS_TMP"]
+tempfile.tempdir = None  # gettempdir() reads TMPDIR anew
+HOME = tempfile.mkdtemp(prefix="home-")
 os.environ["HOME"] = HOME
 for var in [v for v in os.environ if v.startswith(("XDG_", "JUPYTER_"))] + ["MPLCONFIGDIR", "IPYTHONDIR"]:
     os.environ.pop(var, None)

@@ -45,7 +45,9 @@ def ray_home():
     """An empty home for the Ray tests and a token of their own beside it: Ray 2.61 starts clusters with token
     authentication, and finds the token through RAY_AUTH_TOKEN_PATH, so nothing in the user's ~/.ray is read or made.
     The head inherits this environment and its workers inherit the head's; the driver is this process."""
-    temp = Path(tempfile.mkdtemp(prefix="ray-"))  # short: Ray's socket paths must stay under 108 characters
+    # in the system's temporary directory, not the tests' (conftest.py): Ray's socket paths must stay under 108
+    # characters
+    temp = Path(tempfile.mkdtemp(prefix="ray-", dir=os.environ["LAMBERT_TESTS_SYSTEM_TMP"]))
     home, token = temp / "home", temp / "auth_token"
     home.mkdir()
     token.write_text(secrets.token_hex(32))
