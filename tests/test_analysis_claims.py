@@ -97,6 +97,33 @@ def test_multitask_holds_only_when_lambert_is_highest_between_600k_and_800k(tmp_
     assert claims.multitask_claim(tmp_path).verdict == FAILS  # CNN+GRU rises above it late
 
 
+def test_multitask_crossover_reads_the_first_and_last_20_percent_of_the_multitask_budget(tmp_path):
+    for seed in range(3):  # CNN+GRU ahead over the first 20 of 100 updates, both lamBERT models ahead over the last
+        for model in ("lambert", "lambert-noml"):
+            fake_run(tmp_path, "multitask", model, seed, rising(0.0, 0.9 + 0.01 * seed, n=100))
+        fake_run(tmp_path, "multitask", "cnn-gru", seed, rising(0.3 + 0.01 * seed, 0.6, n=100))
+    c = claims.multitask_crossover_claim(tmp_path)
+    assert c.verdict == HOLDS and c.ours.startswith("mean over the first → last 20% of 806,400 steps"), c.ours
+    assert c.claim.startswith("Multitask") and claims.scratch_claim(tmp_path).verdict == UNTESTED  # no scratch runs
+    for seed in range(3):  # w/o ML stays low: it never rises above CNN+GRU
+        log = RunDir.of(tmp_path, "multitask", "lambert-noml", seed).log_file
+        log.write_text("update,step,return_mean\n" + "".join(f"{u},{u * STEP},0.1\n" for u in range(1, 101)))
+    assert claims.multitask_crossover_claim(tmp_path).verdict == FAILS
+
+
+def test_the_transfer_sameness_claim_is_level_inside_the_noise_and_fails_beyond_it(tmp_path):
+    for seed, noise in enumerate((-0.1, 0.0, 0.1)):
+        fake_run(tmp_path, "transfer", "lambert-noml", seed, [0.5 + noise] * 25)
+        fake_run(tmp_path, "transfer", "cnn-gru", seed, [0.52 - noise] * 25)
+    c = claims.transfer_others_claim(tmp_path)
+    assert c.verdict == LEVEL and "difference -0.02 [" in c.ours, c.ours  # the best a sameness claim can get
+    for seed in range(3):
+        fake_run(tmp_path / "apart", "transfer", "lambert-noml", seed, [0.2 + 0.01 * seed] * 25)
+        fake_run(tmp_path / "apart", "transfer", "cnn-gru", seed, [0.6 + 0.01 * seed] * 25)
+    assert claims.transfer_others_claim(tmp_path / "apart").verdict == FAILS
+    assert claims.transfer_others_claim(tmp_path / "none").verdict == UNTESTED
+
+
 def per_mission(phrases, gap=0.3):
     return {"per_phrase": {p: {"mean": v} for p, v in phrases.items()},
             "per_task": {"Fetch-5x5-N2": {"gap": gap}, "GoToDoor-5x5": {"gap": gap}}}
@@ -212,7 +239,7 @@ def test_the_attention_rows_need_a_finished_run_and_compare_with_the_untrained_n
 
 def test_the_table_has_a_row_per_claim_and_refuses_a_missing_directory(tmp_path):
     lines = claims_table(tmp_path)
-    assert len(lines) == 2 + 8 and all(UNTESTED in line for line in lines[2:])
+    assert len(lines) == 2 + 10 and all(UNTESTED in line for line in lines[2:])
     assert "Multitask" in row_of(lines, "600–800k")
     with pytest.raises(FileNotFoundError, match="nowhere"):
         claims_table(tmp_path / "nowhere")
@@ -241,7 +268,7 @@ def test_claims_beside_another_sweep_prints_each_verdict_on_both_and_whether_it_
     printed = capsys.readouterr().out.split("\n\n")
     assert printed[0].splitlines() == claims_table(after)  # the table of --runs comes first, as without --beside
     beside = printed[1].splitlines()
-    assert beside[0] == f"| claim (paper) | {before} | {after} | changed |" and len(beside) == 2 + 8
+    assert beside[0] == f"| claim (paper) | {before} | {after} | changed |" and len(beside) == 2 + 10
     assert row_of(beside, "600–800k").endswith(f"| **{FAILS}** | **{HOLDS}** | yes |")
     assert row_of(beside, "From scratch").endswith(f"| **{UNTESTED}** | **{UNTESTED}** | no |")
     with pytest.raises(ValueError, match="different claims"):

@@ -99,13 +99,13 @@ def missing(claim: str, rule: str, what: str) -> Claim:
     return Claim(claim, f"runs missing: {what}", rule, UNTESTED)
 
 
-def scratch_claim(root: Path) -> Claim:
-    claim = "From scratch (GoToObject): the lamBERT models start below CNN+GRU and end above it"
+def crossover_claim(root: Path, setting: str, claim: str) -> Claim:
+    """The lamBERT models below CNN+GRU over the first 20% of a setting's budget and above it over the last 20%."""
     rule = ("holds if both lamBERT models' mean returns are below CNN+GRU's over the first 20% of the budget and "
             "above it over the last 20%, each difference beyond its 95% interval over seeds; level if one is inside")
-    runs = seed_dirs(root, "scratch")
+    runs = seed_dirs(root, setting)
     if not runs or not reached(runs, MODEL_NAMES, budget(runs)):
-        return missing(claim, rule, "scratch runs of every model, to the end of their budget")
+        return missing(claim, rule, f"{setting} runs of every model, to the end of their budget")
     end = budget(runs)
     windows = {"first": (0, WINDOW * end), "last": ((1 - WINDOW) * end, end)}
     at = {m: {w: [mean_between(d, *span) for d in runs[m]] for w, span in windows.items()} for m in MODEL_NAMES}
@@ -114,6 +114,16 @@ def scratch_claim(root: Path) -> Claim:
     return Claim(claim, ours, rule, verdict(
         [direction(at["cnn-gru"]["first"], at[m]["first"]) for m in LAMBERTS] +
         [direction(at[m]["last"], at["cnn-gru"]["last"]) for m in LAMBERTS]))
+
+
+def scratch_claim(root: Path) -> Claim:
+    return crossover_claim(root, "scratch", "From scratch (GoToObject): the lamBERT models start below CNN+GRU and "
+                                            "end above it")
+
+
+def multitask_crossover_claim(root: Path) -> Claim:
+    return crossover_claim(root, "multitask", "Multitask (Fetch + GoToDoor): the lamBERT models start below CNN+GRU "
+                                              "and end above it")
 
 
 def multitask_claim(root: Path, low: float = 600_000, high: float = 800_000) -> Claim:
@@ -170,6 +180,25 @@ def transfer_claim(root: Path) -> Claim:
                  verdict(directions))
 
 
+def transfer_others_claim(root: Path) -> Claim:
+    """A claim of sameness: three seeds can fail to tell two models apart, never show them equal, so its best
+    verdict is "level"."""
+    claim = "Transfer: lamBERT (w/o ML) and CNN+GRU obtain almost the same return"
+    rule = ("level (what the paper's \"almost the same\" predicts) if the difference of their mean returns over the "
+            "transfer budget is inside its 95% interval over seeds; does not hold if one is above the other beyond it")
+    others = [m for m in MODEL_NAMES if m != "lambert"]
+    runs = seed_dirs(root, "transfer")
+    if not runs or not reached(runs, others, budget(runs)):
+        return missing(claim, rule, "transfer runs of w/o ML and CNN+GRU, to the end of their budget")
+    end = budget(runs)
+    noml, cnn_gru = ([mean_between(d, 0, end) for d in runs[m]] for m in others)
+    bounds, gap = interval(noml, cnn_gru), mean(noml) - mean(cnn_gru)
+    ours = "; ".join(f"{MODELS[m].label} {show(v)}" for m, v in zip(others, (noml, cnn_gru)))
+    ours += f"; difference {with_interval(gap, bounds, '+.2f') if bounds[0] != bounds[1] else f'{gap:+.2f}'}"
+    return Claim(claim, f"mean over 0–{end:,.0f} steps: {ours}{seeds_note(runs, others)}", rule,
+                 LEVEL if direction(noml, cnn_gru) == "level" else FAILS)
+
+
 def reading_claim(root: Path) -> Claim:
     claim = "(Ours, not the paper's) each model reads its instruction: counterfactual gap on both multitask tasks"
     rule = ("holds if every model's gap (return under the true mission minus under another of the scene) is above "
@@ -219,7 +248,8 @@ def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
     return rows
 
 
-CLAIMS = (scratch_claim, multitask_claim, per_instruction_claim, transfer_claim, attention_claims, reading_claim)
+CLAIMS = (scratch_claim, multitask_crossover_claim, multitask_claim, per_instruction_claim, transfer_claim,
+          transfer_others_claim, attention_claims, reading_claim)
 
 
 def all_claims(root: Path) -> list[Claim]:
