@@ -142,6 +142,23 @@ def test_per_instruction_and_reading_follow_the_evaluations(tmp_path):
     assert claims.reading_claim(tmp_path).verdict == HOLDS
 
 
+def test_fig5s_pattern_compares_go_to_the_with_fetchs_phrases_within_each_seed(tmp_path):
+    fetch = {"get a": 0.8, "fetch a": 0.6}  # their mean: 0.7
+    for seed, door in enumerate((0.85, 0.9, 0.95)):
+        fake_run(tmp_path, "multitask", "lambert-noml", seed, [0.5], per_mission({"go to the": 0.1 * seed, **fetch}))
+        fake_run(tmp_path, "multitask", "cnn-gru", seed, [0.5], per_mission({"go to the": door, **fetch}))
+    c = claims.phrase_pattern_claim(tmp_path)
+    assert c.verdict == HOLDS and "CNN+GRU \"go to the\" minus Fetch's phrases 0.20 [0.15, 0.25]" in c.ours, c.ours
+    for seed, door in enumerate((0.5, 0.9, 0.75)):  # CNN+GRU's seeds on both sides of its Fetch phrases
+        fake_run(tmp_path / "spread", "multitask", "lambert-noml", seed, [0.5], per_mission({"go to the": 0.0, **fetch}))
+        fake_run(tmp_path / "spread", "multitask", "cnn-gru", seed, [0.5], per_mission({"go to the": door, **fetch}))
+    assert claims.phrase_pattern_claim(tmp_path / "spread").verdict == LEVEL
+    for seed in range(3):  # w/o ML best on "go to the"
+        RunDir.of(tmp_path, "multitask", "lambert-noml", seed).per_mission_file.write_text(
+            json.dumps(per_mission({"go to the": 0.9 + 0.01 * seed, **fetch})))
+    assert claims.phrase_pattern_claim(tmp_path).verdict == FAILS
+
+
 def test_transfer_holds_when_every_model_beats_its_scratch_run_and_lambert_leads(tmp_path):
     for model, (t, s) in {"lambert": (0.8, 0.3), "lambert-noml": (0.7, 0.3), "cnn-gru": (0.6, 0.5)}.items():
         fake_run(tmp_path, "transfer", model, 0, [t] * 25)
@@ -239,7 +256,7 @@ def test_the_attention_rows_need_a_finished_run_and_compare_with_the_untrained_n
 
 def test_the_table_has_a_row_per_claim_and_refuses_a_missing_directory(tmp_path):
     lines = claims_table(tmp_path)
-    assert len(lines) == 2 + 10 and all(UNTESTED in line for line in lines[2:])
+    assert len(lines) == 2 + 11 and all(UNTESTED in line for line in lines[2:])
     assert "Multitask" in row_of(lines, "600–800k")
     with pytest.raises(FileNotFoundError, match="nowhere"):
         claims_table(tmp_path / "nowhere")
@@ -268,7 +285,7 @@ def test_claims_beside_another_sweep_prints_each_verdict_on_both_and_whether_it_
     printed = capsys.readouterr().out.split("\n\n")
     assert printed[0].splitlines() == claims_table(after)  # the table of --runs comes first, as without --beside
     beside = printed[1].splitlines()
-    assert beside[0] == f"| claim (paper) | {before} | {after} | changed |" and len(beside) == 2 + 10
+    assert beside[0] == f"| claim (paper) | {before} | {after} | changed |" and len(beside) == 2 + 11
     assert row_of(beside, "600–800k").endswith(f"| **{FAILS}** | **{HOLDS}** | yes |")
     assert row_of(beside, "From scratch").endswith(f"| **{UNTESTED}** | **{UNTESTED}** | no |")
     with pytest.raises(ValueError, match="different claims"):

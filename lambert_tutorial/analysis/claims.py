@@ -24,6 +24,7 @@ import torch
 
 from lambert_tutorial.agents import MODEL_NAMES, MODELS, make_agent
 from lambert_tutorial.analysis.curves import load_per_mission, seed_dirs, smoothed_curve
+from lambert_tutorial.envs import VERB_PHRASES
 from lambert_tutorial.grounding import attention_peaks
 from lambert_tutorial.intervals import interval, rate_interval, with_interval
 from lambert_tutorial.runs.directory import RunDir
@@ -156,6 +157,24 @@ def per_instruction_claim(root: Path) -> Claim:
     return Claim(claim, ours, rule, HOLDS if all("yes" in against[m].values() for m in others) else LEVEL)
 
 
+def phrase_pattern_claim(root: Path, door_phrase: str = VERB_PHRASES[0]) -> Claim:
+    """Fig. 5's pattern of the two other models: each seed's return on GoToDoor's one phrase against its mean over
+    Fetch's five, paired by seed."""
+    claim = f"Per instruction (Fig. 5): w/o ML lower on \"{door_phrase}\" than on Fetch's phrases, CNN+GRU higher"
+    rule = (f"holds if, per seed, w/o ML's return on \"{door_phrase}\" minus its mean over Fetch's five phrases is "
+            "below 0 and CNN+GRU's above 0, each beyond its 95% interval over seeds; does not hold if one is on the "
+            "other side beyond it; level otherwise")
+    per_mission = load_per_mission(root)
+    if any(m not in per_mission for m in ("lambert-noml", "cnn-gru")):
+        return missing(claim, rule, "per_mission.json of the multitask w/o ML and CNN+GRU")
+    gaps = {m: [s[door_phrase] - mean([v for p, v in s.items() if p != door_phrase]) for s in per_mission[m]]
+            for m in ("lambert-noml", "cnn-gru")}
+    ours = "; ".join(f"{MODELS[m].label} \"{door_phrase}\" minus Fetch's phrases {show(g)}" for m, g in gaps.items())
+    negated = [-g for g in gaps["lambert-noml"]]
+    return Claim(claim, ours + seeds_note(per_mission, ("lambert-noml", "cnn-gru")), rule,
+                 verdict([direction(negated), direction(gaps["cnn-gru"])]))
+
+
 def transfer_claim(root: Path) -> Claim:
     claim = "Transfer (GoToObject from the multitask model): every model above its scratch curve, lamBERT fastest " \
             "and highest"
@@ -248,8 +267,8 @@ def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
     return rows
 
 
-CLAIMS = (scratch_claim, multitask_crossover_claim, multitask_claim, per_instruction_claim, transfer_claim,
-          transfer_others_claim, attention_claims, reading_claim)
+CLAIMS = (scratch_claim, multitask_crossover_claim, multitask_claim, per_instruction_claim, phrase_pattern_claim,
+          transfer_claim, transfer_others_claim, attention_claims, reading_claim)
 
 
 def all_claims(root: Path) -> list[Claim]:
