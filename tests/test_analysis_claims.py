@@ -150,8 +150,8 @@ def test_fig5s_pattern_compares_go_to_the_with_fetchs_phrases_within_each_seed(t
     c = claims.phrase_pattern_claim(tmp_path)
     assert c.verdict == HOLDS and "CNN+GRU \"go to the\" minus Fetch's phrases 0.20 [0.15, 0.25]" in c.ours, c.ours
     for seed, door in enumerate((0.5, 0.9, 0.75)):  # CNN+GRU's seeds on both sides of its Fetch phrases
-        fake_run(tmp_path / "spread", "multitask", "lambert-noml", seed, [0.5], per_mission({"go to the": 0.0, **fetch}))
-        fake_run(tmp_path / "spread", "multitask", "cnn-gru", seed, [0.5], per_mission({"go to the": door, **fetch}))
+        for model, said in (("lambert-noml", 0.0), ("cnn-gru", door)):
+            fake_run(tmp_path / "spread", "multitask", model, seed, [0.5], per_mission({"go to the": said, **fetch}))
     assert claims.phrase_pattern_claim(tmp_path / "spread").verdict == LEVEL
     for seed in range(3):  # w/o ML best on "go to the"
         RunDir.of(tmp_path, "multitask", "lambert-noml", seed).per_mission_file.write_text(

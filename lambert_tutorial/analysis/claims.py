@@ -5,10 +5,11 @@ scipy.stats.bootstrap, percentile method), of the return averaged over a window 
 otherwise. Each comparison a claim makes is a difference between two models (or a model and a threshold) whose
 interval either lies on the claimed side of 0 ("yes"), on the other side ("no"), or straddles it ("level"). A claim
 holds when every comparison says yes, does not hold when one says no, and is "level" otherwise: a difference inside
-the noise of the seeds is no verdict. With a single seed there is no interval, and the means decide. Attention peak
-rates get binomial (Clopper-Pearson) intervals over observations instead. "not tested at this budget" where the
-runs a claim needs are missing. (A single run's `evaluate` figures carry their own intervals over its episodes,
-per_mission.json; a claim compares models over seeds, whose spread includes the episodes'.)
+the noise of the seeds is no verdict (so a claim that two models are the same reads "level" at best: seeds can
+fail to tell them apart, never show them equal). With a single seed there is no interval, and the means decide.
+Attention peak rates get binomial (Clopper-Pearson) intervals over observations instead. "not tested at this
+budget" where the runs a claim needs are missing. (A single run's `evaluate` figures carry their own intervals over
+its episodes, per_mission.json; a claim compares models over seeds, whose spread includes the episodes'.)
 
 With three seeds a bootstrap interval is crude (a resample has 10 distinct means) and narrower than the true
 uncertainty; it is still the honest minimum: a difference it does not separate from 0 is not a finding.
