@@ -33,6 +33,7 @@ from lambert_tutorial.runs.directory import RunDir
 HOLDS, FAILS, LEVEL, UNTESTED = "holds", "does not hold", "level", "not tested at this budget"
 WINDOW = 0.2  # the share of the budget a windowed comparison averages over (its first or last 20%)
 LAMBERTS = tuple(m for m in MODEL_NAMES if MODELS[m].has_attention)  # the two BERT networks
+OTHERS = tuple(m for m in MODEL_NAMES if m != "lambert")  # the paper's comparison methods
 
 
 @dataclass
@@ -137,7 +138,7 @@ def multitask_claim(root: Path, low: float = 600_000, high: float = 800_000) -> 
     means = {m: [mean_between(d, low, high) for d in runs[m]] for m in MODEL_NAMES}
     ours = "; ".join(f"{MODELS[m].label} {show(means[m])}" for m in MODEL_NAMES) + seeds_note(runs, MODEL_NAMES)
     return Claim(claim, f"mean over 600–800k: {ours}", rule,
-                 verdict(direction(means["lambert"], means[m]) for m in MODEL_NAMES if m != "lambert"))
+                 verdict(direction(means["lambert"], means[m]) for m in OTHERS))
 
 
 def per_instruction_claim(root: Path) -> Claim:
@@ -151,11 +152,10 @@ def per_instruction_claim(root: Path) -> Claim:
     means = {m: {p: mean(v) for p, v in phrases.items()} for m, phrases in values.items()}
     worst = {m: min(means[m], key=means[m].get) for m in MODEL_NAMES}
     ours = "; ".join(f"{MODELS[m].label} lowest on \"{worst[m]}\" {show(values[m][worst[m]])}" for m in MODEL_NAMES)
-    others = [m for m in MODEL_NAMES if m != "lambert"]
-    against = {m: {p: direction(values["lambert"][p], values[m][p]) for p in values["lambert"]} for m in others}
-    if any(d == "no" for m in others for d in against[m].values()):
+    against = {m: {p: direction(values["lambert"][p], values[m][p]) for p in values["lambert"]} for m in OTHERS}
+    if any(d == "no" for m in OTHERS for d in against[m].values()):
         return Claim(claim, ours, rule, FAILS)
-    return Claim(claim, ours, rule, HOLDS if all("yes" in against[m].values() for m in others) else LEVEL)
+    return Claim(claim, ours, rule, HOLDS if all("yes" in against[m].values() for m in OTHERS) else LEVEL)
 
 
 def phrase_pattern_claim(root: Path, door_phrase: str = VERB_PHRASES[0]) -> Claim:
@@ -166,13 +166,13 @@ def phrase_pattern_claim(root: Path, door_phrase: str = VERB_PHRASES[0]) -> Clai
             "below 0 and CNN+GRU's above 0, each beyond its 95% interval over seeds; does not hold if one is on the "
             "other side beyond it; level otherwise")
     per_mission = load_per_mission(root)
-    if any(m not in per_mission for m in ("lambert-noml", "cnn-gru")):
+    if any(m not in per_mission for m in OTHERS):
         return missing(claim, rule, "per_mission.json of the multitask w/o ML and CNN+GRU")
     gaps = {m: [s[door_phrase] - mean([v for p, v in s.items() if p != door_phrase]) for s in per_mission[m]]
-            for m in ("lambert-noml", "cnn-gru")}
+            for m in OTHERS}
     ours = "; ".join(f"{MODELS[m].label} \"{door_phrase}\" minus Fetch's phrases {show(g)}" for m, g in gaps.items())
     negated = [-g for g in gaps["lambert-noml"]]
-    return Claim(claim, ours + seeds_note(per_mission, ("lambert-noml", "cnn-gru")), rule,
+    return Claim(claim, ours + seeds_note(per_mission, OTHERS), rule,
                  verdict([direction(negated), direction(gaps["cnn-gru"])]))
 
 
@@ -193,9 +193,9 @@ def transfer_claim(root: Path) -> Claim:
     final = {m: [mean_between(d, (1 - WINDOW) * end, end) for d in transfer[m]] for m in MODEL_NAMES}
     ours = "; ".join(f"{MODELS[m].label} {show(area[m])} (scratch {show(base[m])}), last 20% {show(final[m])}"
                      for m in MODEL_NAMES)
-    others = [m for m in MODEL_NAMES if m != "lambert"]
-    directions = ([direction(area[m], base[m]) for m in MODEL_NAMES] + [direction(area["lambert"], area[m]) for m in others]
-                  + [direction(final["lambert"], final[m]) for m in others])
+    directions = ([direction(area[m], base[m]) for m in MODEL_NAMES]
+                  + [direction(area["lambert"], area[m]) for m in OTHERS]
+                  + [direction(final["lambert"], final[m]) for m in OTHERS])
     return Claim(claim, f"mean over 0–{end:,.0f} steps: {ours}{seeds_note(transfer, MODEL_NAMES)}", rule,
                  verdict(directions))
 
@@ -206,16 +206,15 @@ def transfer_others_claim(root: Path) -> Claim:
     claim = "Transfer: lamBERT (w/o ML) and CNN+GRU obtain almost the same return"
     rule = ("level (what the paper's \"almost the same\" predicts) if the difference of their mean returns over the "
             "transfer budget is inside its 95% interval over seeds; does not hold if one is above the other beyond it")
-    others = [m for m in MODEL_NAMES if m != "lambert"]
     runs = seed_dirs(root, "transfer")
-    if not runs or not reached(runs, others, budget(runs)):
+    if not runs or not reached(runs, OTHERS, budget(runs)):
         return missing(claim, rule, "transfer runs of w/o ML and CNN+GRU, to the end of their budget")
     end = budget(runs)
-    noml, cnn_gru = ([mean_between(d, 0, end) for d in runs[m]] for m in others)
+    noml, cnn_gru = ([mean_between(d, 0, end) for d in runs[m]] for m in OTHERS)
     bounds, gap = interval(noml, cnn_gru), mean(noml) - mean(cnn_gru)
-    ours = "; ".join(f"{MODELS[m].label} {show(v)}" for m, v in zip(others, (noml, cnn_gru)))
+    ours = "; ".join(f"{MODELS[m].label} {show(v)}" for m, v in zip(OTHERS, (noml, cnn_gru)))
     ours += f"; difference {with_interval(gap, bounds, '+.2f') if bounds[0] != bounds[1] else f'{gap:+.2f}'}"
-    return Claim(claim, f"mean over 0–{end:,.0f} steps: {ours}{seeds_note(runs, others)}", rule,
+    return Claim(claim, f"mean over 0–{end:,.0f} steps: {ours}{seeds_note(runs, OTHERS)}", rule,
                  LEVEL if direction(noml, cnn_gru) == "level" else FAILS)
 
 
