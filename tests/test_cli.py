@@ -167,13 +167,16 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert main(["tables", "--runs", str(tmp_path)]) == 0
     shown = capsys.readouterr().out.split("\n\n")
     assert [t.splitlines()[0] for t in shown] == [f"<!-- table {n} -->" for n in (
-        "multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer")]
+        "multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer", "health")]
+    health = shown[-1].splitlines()[3:]  # a row per setting and model, from the logs' health columns
+    assert [r.split(" | ")[:2] for r in health] == [[f"| {s}", m] for s in ("multitask", "scratch", "transfer")
+                                                    for m in ("lamBERT (prop.)", "lamBERT (w/o ML)", "CNN+GRU")]
     cnn = per_mission["per_task"]["Fetch-5x5-N2"]  # each figure as per_mission.json has it, with its intervals
     (low, high), (gap_low, gap_high) = cnn["interval"], cnn["gap_interval"]
     assert (f"| 0 | {cnn['mean']:.2f} [{low:.2f}, {high:.2f}] | {cnn['counterfactual']:.2f} | "
             f"{cnn['gap']:+.2f} [{gap_low:+.2f}, {gap_high:+.2f}] |") in shown[2]
     assert main(["tables", "--runs", str(partial)]) == 0  # the run still training is left out
-    rows = capsys.readouterr().out.splitlines()
+    rows = capsys.readouterr().out.split("\n\n")[0].splitlines()
     assert rows[0] == "<!-- table scratch -->" and [r.split(" | ")[0] for r in rows[3:]] == ["| lamBERT (prop.)",
                                                                                               "| CNN+GRU"]
     context = figure_context(tmp_path)  # the chance levels those figures drew: one per task, measured

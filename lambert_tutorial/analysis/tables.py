@@ -1,6 +1,6 @@
 """The README's per-seed result tables, made from a sweep's run files (`lambert-tutorial tables --runs DIR`), so
-that no figure in them is copied by hand: `evaluate`'s figures from per_mission.json, curve points from log.csv,
-wall times from history.json. Each table is named; the README holds each under a `<!-- table NAME -->` line."""
+that no figure in them is copied by hand: `evaluate`'s figures from per_mission.json, curve points and the runs'
+health from log.csv, wall times from history.json. Each table is named; the README holds each under a `<!-- table NAME -->` line."""
 
 from __future__ import annotations
 
@@ -10,8 +10,10 @@ from pathlib import Path
 from lambert_tutorial.agents import MODEL_NAMES, label_of
 from lambert_tutorial.analysis.claims import smoothed_at
 from lambert_tutorial.analysis.curves import first_step_reaching, seed_dirs
+from lambert_tutorial.health import is_collapsed
 from lambert_tutorial.intervals import with_interval
 from lambert_tutorial.runs.directory import RunDir
+from lambert_tutorial.runs.tuning import log_rows
 
 LEVEL = 0.8  # "first at": the smoothed return's first step at this level, as `summarize --level 0.8` reads it
 EARLY = 0.2  # the scratch table's early point: this share of the budget
@@ -91,8 +93,47 @@ def transfer_table(root: Path) -> list[str]:
     return lines if len(lines) > 2 else []
 
 
+def measure(value: float) -> str:
+    """A health measure, from a collapse's 1e-7 to a norm of 200; NaN is one the model has not (CNN+GRU's sublayers)."""
+    if math.isnan(value):
+        return "—"
+    return "0" if value == 0 else f"{value:.0f}" if abs(value) >= 10 else f"{value:.2f}" if abs(value) >= 0.01 else f"{value:.1e}"
+
+
+def collapsed_cell(runs: list[RunDir], logs: list[list[dict]]) -> str:
+    """"no", or each seed whose log reads as collapsed (health.is_collapsed) at some update, from the first such."""
+    first = {run.config().seed: next((i + 1 for i, row in enumerate(rows) if is_collapsed(row)), None)
+             for run, rows in zip(runs, logs)}
+    hit = [f"seed {seed} from update {update}" for seed, update in first.items() if update is not None]
+    return "**yes**: " + ", ".join(hit) if hit else "no"
+
+
+def health_cells(rows: list[dict]) -> tuple[float, float, float, float]:
+    """pi's spread, the mission TV and the kl floor at a log's last update, and its largest sublayer norm."""
+    norms = [r["max_sublayer_norm"] for r in rows if not math.isnan(r["max_sublayer_norm"])]
+    return rows[-1]["pi_spread"], rows[-1]["mission_tv"], max(norms, default=math.nan), rows[-1]["kl_floor"]
+
+
+def health_table(root: Path) -> list[str]:
+    """One row per setting and model, from the health columns of its seeds' logs: whether a seed collapsed at any
+    update, and health_cells per seed ("a / b / c"). Runs logged before the health columns are left out."""
+    lines = []
+    for setting in ("multitask", "scratch", "transfer"):
+        for model, runs in evaluated(root, setting).items():
+            logs = [log_rows(run) for run in runs]
+            if not all("pi_spread" in rows[-1] for rows in logs):
+                continue
+            per_seed = zip(*(health_cells(rows) for rows in logs))
+            lines.append(f"| {setting} | {label_of(model)} | {' / '.join(str(r.config().seed) for r in runs)} | "
+                         f"{collapsed_cell(runs, logs)} | "
+                         + " | ".join(" / ".join(map(measure, values)) for values in per_seed) + " |")
+    header = ["| setting | model | seeds | collapsed | pi spread, end | mission TV, end | largest sublayer norm | "
+              "kl floor, end |", "|" + "---|" * 8]
+    return header + lines if lines else []
+
+
 def result_tables(root: Path) -> dict[str, list[str]]:
     """Every table, by name; a table whose runs are not finished and evaluated yet is left out."""
     tables = {f"multitask/{m}": evaluation_table(root, m) for m in MODEL_NAMES}
-    tables |= {"scratch": scratch_table(root), "transfer": transfer_table(root)}
+    tables |= {"scratch": scratch_table(root), "transfer": transfer_table(root), "health": health_table(root)}
     return {name: lines for name, lines in tables.items() if lines}
