@@ -1,6 +1,7 @@
 """The README's per-seed result tables, made from a sweep's run files (`lambert-tutorial tables --runs DIR`), so
 that no figure in them is copied by hand: `evaluate`'s figures from per_mission.json, curve points and the runs'
-health from log.csv, wall times from history.json. Each table is named; the README holds each under a `<!-- table NAME -->` line."""
+health from log.csv, wall times from history.json. Each table is named; the README holds each under a
+`<!-- table NAME -->` line."""
 
 from __future__ import annotations
 
@@ -13,7 +14,6 @@ from lambert_tutorial.analysis.curves import first_step_reaching, seed_dirs
 from lambert_tutorial.health import is_collapsed
 from lambert_tutorial.intervals import with_interval
 from lambert_tutorial.runs.directory import RunDir
-from lambert_tutorial.runs.tuning import log_rows
 
 LEVEL = 0.8  # "first at": the smoothed return's first step at this level, as `summarize --level 0.8` reads it
 EARLY = 0.2  # the scratch table's early point: this share of the budget
@@ -97,7 +97,11 @@ def measure(value: float) -> str:
     """A health measure, from a collapse's 1e-7 to a norm of 200; NaN is one the model has not (CNN+GRU's sublayers)."""
     if math.isnan(value):
         return "—"
-    return "0" if value == 0 else f"{value:.0f}" if abs(value) >= 10 else f"{value:.2f}" if abs(value) >= 0.01 else f"{value:.1e}"
+    if value == 0:
+        return "0"
+    if abs(value) >= 10:
+        return f"{value:.0f}"
+    return f"{value:.2f}" if abs(value) >= 0.01 else f"{value:.1e}"
 
 
 def collapsed_cell(runs: list[RunDir], logs: list[list[dict]]) -> str:
@@ -120,7 +124,7 @@ def health_table(root: Path) -> list[str]:
     lines = []
     for setting in ("multitask", "scratch", "transfer"):
         for model, runs in evaluated(root, setting).items():
-            logs = [log_rows(run) for run in runs]
+            logs = [run.log_numbers() for run in runs]
             if not all("pi_spread" in rows[-1] for rows in logs):
                 continue
             per_seed = zip(*(health_cells(rows) for rows in logs))

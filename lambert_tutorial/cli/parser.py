@@ -129,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command(commands, "tables", "the per-seed result tables of a sweep (markdown, each under its <!-- table NAME "
                 "--> line, as the README holds them): evaluate's figures, curve points and wall times of every "
-                "finished, evaluated run, and the runs' health from their logs", "lambert-tutorial tables --runs results/small", cmd_tables)
+                "finished, evaluated run, and the runs' health from their logs",
+                "lambert-tutorial tables --runs results/small", cmd_tables)
     p.add_argument("--runs", type=existing_dir, required=True, help="a sweep's directory (OUT of reproduce)")
 
     p = command(commands, "bench", "throughput: update, inference, training, jobs; side by side with torch-ac",

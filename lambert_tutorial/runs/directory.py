@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any, Mapping
@@ -163,6 +164,10 @@ class RunDir:
     def log_rows(self) -> list[dict[str, str]]:
         """log.csv's complete rows as dicts of strings (not a row that a live run is still writing)."""
         return complete_rows(self.log_file)
+
+    def log_numbers(self) -> list[dict[str, float]]:
+        """log_rows as numbers, empty cells NaN."""
+        return [{k: float(v) if v else math.nan for k, v in row.items()} for row in self.log_rows()]
 
     def curve(self, column: str = "return_mean") -> tuple[np.ndarray, np.ndarray]:
         """(env steps, `column`) of log.csv: by default the mean return; updates where the column is empty (no

@@ -207,15 +207,10 @@ def link_reset_sources(out: Path, transfer: list[Task]) -> None:
             source.symlink_to(Path("..") / task.directory.removesuffix(RESET) / "multitask")
 
 
-def log_rows(run: RunDir | Path) -> list[dict[str, float]]:
-    """log.csv as numbers, empty cells NaN."""
-    return [{k: float(v) if v else math.nan for k, v in row.items()} for row in RunDir(run).log_rows()]
-
-
 def run_summary(run: RunDir | Path) -> dict:
     """What the selection and docs/ablations.md read from one finished run: the mean training return over the
     last LAST_SHARE of its updates, whether it collapsed there, the health at its end, and its wall time."""
-    rows = log_rows(run)
+    rows = RunDir(run).log_numbers()
     tail = rows[-max(1, round(LAST_SHARE * len(rows))):]
     health_rows = [r for r in tail if not math.isnan(r.get("pi_spread", math.nan))]
     returns = [r["return_mean"] for r in tail if not math.isnan(r["return_mean"])]  # none yet: early in a run
@@ -268,7 +263,7 @@ def report(out: Path, models=MODEL_NAMES) -> list[str]:
         for point in GRID:
             for seed in SEEDS:
                 run = run_dir_of(out, point, Job(SETTING, model, seed))
-                if not run.log_file.exists() or not log_rows(run):  # not started, or no update logged yet
+                if not run.log_file.exists() or not run.log_rows():  # not started, or no update logged yet
                     continue
                 s = run_summary(run)
                 e = s["end"]
@@ -314,7 +309,7 @@ def followup_report(out: Path, models=MODEL_NAMES) -> list[str]:
             cells.append(f"{run_summary(run)['last_return']:.3f}" if run.per_mission_file.exists() else "—")
         for directory in (point, point + RESET):
             run = RunDir.of(Path(out) / directory, "transfer", model, seed)
-            rows = log_rows(run) if run.per_mission_file.exists() else []
+            rows = run.log_numbers() if run.per_mission_file.exists() else []
             returns = [r["return_mean"] for r in rows if not math.isnan(r["return_mean"])]
             last = returns[-max(1, round(LAST_SHARE * len(returns))):]
             cells += [f"{np.mean(returns):.3f}", f"{np.mean(last):.3f}"] if returns else ["—", "—"]
