@@ -170,9 +170,9 @@ def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
 
 # Each model's lr and minibatch B in the small and paper presets, as the tuning protocol chose them on the small
 # multitask setting: one grid, budget and selection rule for all three models (docs/ablations.md, *The fair
-# comparison*; `lambert-tutorial tune`). A model whose grid has not finished is absent and keeps PPOConfig's values,
-# those the first sweep used for every model (chosen on lamBERT alone).
-TUNED = {"cnn-gru": (1e-3, 144)}
+# comparison*; `lambert-tutorial tune`). A model that is not in it (one added before it is tuned) keeps PPOConfig's
+# values, those the first sweep used for every model (chosen on lamBERT alone).
+TUNED = {"lambert": (3e-4, 144), "lambert-noml": (3e-4, 144), "cnn-gru": (1e-3, 144)}
 
 
 def tuned_ppo(model: str) -> PPOConfig:
