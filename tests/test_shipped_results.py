@@ -106,7 +106,7 @@ def test_the_tuning_table_in_docs_is_what_tune_report_only_prints_for_the_shippe
     from lambert_tutorial.runs.tuning import report
 
     doc = (REPO / "docs" / "ablations.md").read_text()
-    shown = doc.split("<!-- tuning table -->\n", 1)[1].split("\n\nSo far:", 1)[0].splitlines()
+    shown = doc.split("<!-- tuning table -->\n", 1)[1].split("\n<!-- end of the tuning table -->", 1)[0].splitlines()
     assert shown == report(REPO / "results" / "tuning")
 
 
