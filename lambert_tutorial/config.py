@@ -121,6 +121,14 @@ class ProbeConfig:
 
 
 @dataclass
+class GroundingConfig:
+    """The color word's probes of `evaluate` (grounding.py): how many observations of a random walk each reads."""
+
+    sensitivity_observations: int = 320  # pi(.|o) with the word swapped for another color
+    recovery_observations: int = 2000  # the mask head on the masked word; about a fifth show the named object
+
+
+@dataclass
 class ExperimentConfig:
     """One training run: a setting, a model, a seed, and every component's settings."""
 
@@ -139,6 +147,7 @@ class ExperimentConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     mask: MaskConfig = field(default_factory=MaskConfig)
     probe: ProbeConfig = field(default_factory=ProbeConfig)
+    grounding: GroundingConfig = field(default_factory=GroundingConfig)
 
     @property
     def steps_per_update(self) -> int:
@@ -165,6 +174,8 @@ def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
         # on the second update, so that the tests see the probe columns filled; an untrained agent plays to the
         # time limit, so a probe every update would take a third of a quick lamBERT run's time
         probe=ProbeConfig(every=2, episodes=4),
+        # evaluate's color-word probes on few observations: at the default 2,000 they took most of a quick evaluate
+        grounding=GroundingConfig(sensitivity_observations=64, recovery_observations=200),
     )
 
 

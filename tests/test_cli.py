@@ -142,6 +142,8 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     lambert = json.loads((tmp_path / "multitask" / "lambert" / "seed0" / "per_mission.json").read_text())
     recovered = lambert["color_word"]["mask_head"]  # the kind-blind reader: at most 1/2 where two colors are in view
     assert set(recovered) == {"in_view", "not_in_view", "in_view_beside_another_kind"}
+    assert recovered["in_view"]["observations"] + recovered["not_in_view"]["observations"] == 200  # quick's sizes
+    assert lambert["color_word"]["observations"] == 64
     assert recovered["in_view_beside_another_kind"]["kind_blind"] <= 0.5 < recovered["in_view"]["kind_blind"]
     assert set(per_mission["per_phrase"]) <= {"go to the", "get a", "go get a", "fetch a", "go fetch a",
                                               "you must fetch a"}

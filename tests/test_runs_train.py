@@ -297,6 +297,8 @@ def test_a_resume_under_another_torch_version_says_it_is_not_bit_identical(finis
     (TRAIN + ["--set", "ppo.lr"], "expected section.field=value"),
     (TRAIN + ["--set", "ppo.grad_clip=both"], "unknown ppo.grad_clip 'both'; choose joint, ppo"),
     (TRAIN + ["--set", "probe.every=-1"], "probe.every must be 0 or more, got -1"),
+    (TRAIN + ["--set", "grounding.recovery_observations=0"],
+     "grounding.recovery_observations must be 1 or more, got 0"),
     pytest.param(TRAIN + ["--device", "cuda"], "device 'cuda' requested but torch sees no CUDA GPU",
                  marks=pytest.mark.skipif(torch.cuda.is_available(), reason="a GPU is present")),
 ])

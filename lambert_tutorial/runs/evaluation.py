@@ -26,10 +26,11 @@ def evaluate(run: Path, episodes: int, device: str = "auto") -> dict:
         true = play_episodes(cfg, agent, tokenizer, episodes, dev)
         false = play_episodes(cfg, agent, tokenizer, episodes, dev, counterfactual=True)
     result = summarize(true, false, cfg.env_ids)
-    result["color_word"] = color_word_sensitivity(agent, tokenizer, cfg.env_ids)
+    result["color_word"] = color_word_sensitivity(agent, tokenizer, cfg.env_ids, cfg.grounding.sensitivity_observations)
     result["health"] = health_on_a_rollout(cfg, agent, tokenizer, dev)
     if MODELS[cfg.model.name].has_attention:  # a BERT has the mask-prediction head (w/o ML's is never trained)
-        result["color_word"]["mask_head"] = color_word_recovery(agent, tokenizer, cfg.env_ids)
+        result["color_word"]["mask_head"] = color_word_recovery(agent, tokenizer, cfg.env_ids,
+                                                                cfg.grounding.recovery_observations)
     result["policy"] = "sampled from pi(.|o), as when acting in training"
     result["counterfactual"] = ("the same scenes, the mission naming another door or object present in each; "
                                 "the reward still by the true target")
