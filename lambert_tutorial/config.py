@@ -122,10 +122,11 @@ class ProbeConfig:
 
 @dataclass
 class GroundingConfig:
-    """The color word's probes of `evaluate` (grounding.py): how many observations of a random walk each reads."""
+    """The probes of grounding.py, on observations of a random walk: how many each reads."""
 
-    sensitivity_observations: int = 320  # pi(.|o) with the word swapped for another color
-    recovery_observations: int = 2000  # the mask head on the masked word; about a fifth show the named object
+    sensitivity_observations: int = 320  # evaluate: pi(.|o) with the color word swapped for another color
+    recovery_observations: int = 2000  # evaluate: the mask head on the masked color word; a fifth show its object
+    attention_observations: int = 1000  # claims: where each head's [CLS] attention peaks (Fig. 6)
 
 
 @dataclass
@@ -174,8 +175,8 @@ def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
         # on the second update, so that the tests see the probe columns filled; an untrained agent plays to the
         # time limit, so a probe every update would take a third of a quick lamBERT run's time
         probe=ProbeConfig(every=2, episodes=4),
-        # evaluate's color-word probes on few observations: at the default 2,000 they took most of a quick evaluate
-        grounding=GroundingConfig(sensitivity_observations=64, recovery_observations=200),
+        # the probes on few observations: at the defaults they took most of a quick evaluate
+        grounding=GroundingConfig(sensitivity_observations=64, recovery_observations=200, attention_observations=200),
     )
 
 

@@ -231,8 +231,9 @@ def test_the_attention_rows_need_a_finished_run_and_compare_with_the_untrained_n
     train(cfg, tmp_path, progress=False)
     calls, observations = [], [1000]
 
-    def fake_peaks(agent, tokenizer, env_ids, layer):
+    def fake_peaks(agent, tokenizer, env_ids, layer, n_obs):
         calls.append(agent)
+        assert n_obs == cfg.grounding.attention_observations == 200  # the run's own probe size
         level = 0.9 if len(calls) % 2 else 0.6  # the trained model first, then the untrained one
         return {k: {"per_head": [0.1, level], "chance": 0.05, "observations": observations[0]}
                 for k in claims.ATTENTION_KINDS}
@@ -244,9 +245,9 @@ def test_the_attention_rows_need_a_finished_run_and_compare_with_the_untrained_n
     assert [c.verdict for c in claims.attention_claims(tmp_path)] == [LEVEL] * 3
     observations[0], random_object = 1000, {"color_on_named_object": 0.95}  # a head on a random object does better
 
-    def peaks_with_a_random_object(agent, tokenizer, env_ids, layer):
+    def peaks_with_a_random_object(agent, tokenizer, env_ids, layer, n_obs):
         return {k: {**v, **({"random_object": random_object[k]} if k in random_object else {})}
-                for k, v in fake_peaks(agent, tokenizer, env_ids, layer).items()}
+                for k, v in fake_peaks(agent, tokenizer, env_ids, layer, n_obs).items()}
 
     monkeypatch.setattr(claims, "attention_peaks", peaks_with_a_random_object)
     rows = claims.attention_claims(tmp_path)

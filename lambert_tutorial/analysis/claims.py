@@ -252,7 +252,8 @@ def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
     cfg, agent, tokenizer = runs[0].load_agent()
     torch.manual_seed(cfg.seed)
     untrained = make_agent(cfg.model, tokenizer).eval()
-    trained, before = (attention_peaks(a, tokenizer, cfg.env_ids, layer=layer) for a in (agent, untrained))
+    trained, before = (attention_peaks(a, tokenizer, cfg.env_ids, layer=layer,
+                                       n_obs=cfg.grounding.attention_observations) for a in (agent, untrained))
     rows = []
     for claim, kind in zip(claims, ATTENTION_KINDS):
         heads, n, chance = trained[kind]["per_head"], trained[kind]["observations"], trained[kind]["chance"]

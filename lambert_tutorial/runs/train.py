@@ -105,7 +105,8 @@ def check_config(cfg: ExperimentConfig, tokenizer: Tokenizer) -> None:
         if value < 0:
             raise ValueError(f"{name} must be 0 or more, got {value}")
     for name, value in (("grounding.sensitivity_observations", cfg.grounding.sensitivity_observations),
-                        ("grounding.recovery_observations", cfg.grounding.recovery_observations)):
+                        ("grounding.recovery_observations", cfg.grounding.recovery_observations),
+                        ("grounding.attention_observations", cfg.grounding.attention_observations)):
         if value < 1:
             raise ValueError(f"{name} must be 1 or more, got {value}")
     resolve_precision(cfg.precision, torch.device("cpu"), spec_of(cfg.model.name).has_attention)
