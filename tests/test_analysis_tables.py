@@ -1,10 +1,11 @@
-"""The health table of a sweep reads its runs' logs: a seed whose pi and V stop varying is named, with the update."""
+"""The health table of a sweep reads its runs' logs: a seed whose pi and V stop varying is named, with the update;
+the wall-time table reads their history.json."""
 
 import csv
 import json
 import math
 
-from lambert_tutorial.analysis.tables import health_table, result_tables
+from lambert_tutorial.analysis.tables import health_table, result_tables, wall_table
 from lambert_tutorial.config import preset_config, to_dict
 from lambert_tutorial.health import HEALTH_COLUMNS
 from lambert_tutorial.runs.directory import RunDir
@@ -58,3 +59,22 @@ def test_runs_logged_before_the_health_columns_give_no_health_table(tmp_path):
         fake_run(tmp_path, "multitask", "lambert", seed, [{}] * 4, health=False)
     assert health_table(tmp_path) == []
     assert list(result_tables(tmp_path)) == ["multitask/lambert"]
+
+
+def stretch(wall_s: float, processor: str) -> dict:
+    return {"wall_s": wall_s, "processor": processor, "machine": "x86_64", "cpu_count": 2, "threads": 1}
+
+
+def test_the_wall_table_sums_each_seeds_stretches_and_names_the_processors_they_ran_on(tmp_path):
+    for seed, stretches in enumerate(([stretch(3600, "AMD EPYC"), stretch(1800, "Intel Xeon")],
+                                      [stretch(7200, "AMD EPYC")])):
+        fake_run(tmp_path, "multitask", "lambert", seed, [HEALTHY] * 4)
+        RunDir.of(tmp_path, "multitask", "lambert", seed).history_file.write_text(json.dumps({"stretches": stretches}))
+    fake_run(tmp_path, "scratch", "cnn-gru", 0, [HEALTHY] * 4)
+    RunDir.of(tmp_path, "scratch", "cnn-gru", 0).history_file.write_text(json.dumps({"stretches": [stretch(90, "")]}))
+    fake_run(tmp_path, "transfer", "lambert", 0, [HEALTHY] * 4)  # no history.json: no wall time to show
+    assert wall_table(tmp_path) == [
+        "| setting | model | seeds | wall time | stretches | processors | threads |", "|" + "---|" * 7,
+        "| multitask (806,400 steps) | lamBERT (prop.) | 0 / 1 | 1.50 h / 2.00 h | 2 / 1 | AMD EPYC (2 cores), "
+        "Intel Xeon (2 cores) | 1 |",
+        "| scratch (403,200 steps) | CNN+GRU | 0 | 1.5 min | 1 | x86_64 (2 cores) | 1 |"]  # no processor: the machine

@@ -169,10 +169,13 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     assert main(["tables", "--runs", str(tmp_path)]) == 0
     shown = capsys.readouterr().out.split("\n\n")
     assert [t.splitlines()[0] for t in shown] == [f"<!-- table {n} -->" for n in (
-        "multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer", "health")]
-    health = shown[-1].splitlines()[3:]  # a row per setting and model, from the logs' health columns
+        "multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer", "health", "wall")]
+    health = shown[-2].splitlines()[3:]  # a row per setting and model, from the logs' health columns
     assert [r.split(" | ")[:2] for r in health] == [[f"| {s}", m] for s in ("multitask", "scratch", "transfer")
                                                     for m in ("lamBERT (prop.)", "lamBERT (w/o ML)", "CNN+GRU")]
+    wall = shown[-1].splitlines()[3:]  # a row per setting and model, from history.json, in the sweep's order
+    assert len(wall) == 9 and wall[0].startswith("| multitask (128 steps) | lamBERT (prop.) | 0 | ")
+    assert wall[3].startswith("| transfer (128 steps) | lamBERT (prop.) | 0 | ")
     cnn = per_mission["per_task"]["Fetch-5x5-N2"]  # each figure as per_mission.json has it, with its intervals
     (low, high), (gap_low, gap_high) = cnn["interval"], cnn["gap_interval"]
     assert (f"| 0 | {cnn['mean']:.2f} [{low:.2f}, {high:.2f}] | {cnn['counterfactual']:.2f} | "

@@ -151,7 +151,8 @@ def test_the_readmes_result_tables_are_what_tables_prints_for_the_shipped_runs()
 
     readme = (REPO / "README.md").read_text()
     tables = result_tables(SHIPPED)
-    assert list(tables) == ["multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer"]
+    assert list(tables) == ["multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer",
+                            "wall"]
     assert readme.count("<!-- table ") == len(tables)
     for name, lines in tables.items():
         assert readme.split(f"<!-- table {name} -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == lines, name

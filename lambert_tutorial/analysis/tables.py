@@ -136,8 +136,29 @@ def health_table(root: Path) -> list[str]:
     return header + lines if lines else []
 
 
+def wall_table(root: Path) -> list[str]:
+    """One row per setting and model, from its seeds' history.json: each seed's wall time over its stretches of
+    training, how many stretches, the processors (and cores) and the torch threads they ran on. Runs without a
+    history.json are left out."""
+    lines = []
+    for setting in ("multitask", "transfer", "scratch"):  # the order the sweep trains them
+        for model, runs in evaluated(root, setting).items():
+            if not all(run.stretches() for run in runs):
+                continue
+            stretches = [s for run in runs for s in run.stretches()]
+            processors = sorted({f"{s.get('processor') or s['machine']} ({s['cpu_count']} cores)" for s in stretches})
+            lines.append(f"| {setting} ({runs[0].config().total_steps:,} steps) | {label_of(model)} | "
+                         f"{' / '.join(str(r.config().seed) for r in runs)} | "
+                         f"{' / '.join(wall_time(r) for r in runs)} | "
+                         f"{' / '.join(str(len(r.stretches())) for r in runs)} | {', '.join(processors)} | "
+                         f"{', '.join(str(t) for t in sorted({s['threads'] for s in stretches}))} |")
+    header = ["| setting | model | seeds | wall time | stretches | processors | threads |", "|" + "---|" * 7]
+    return header + lines if lines else []
+
+
 def result_tables(root: Path) -> dict[str, list[str]]:
     """Every table, by name; a table whose runs are not finished and evaluated yet is left out."""
     tables = {f"multitask/{m}": evaluation_table(root, m) for m in MODEL_NAMES}
-    tables |= {"scratch": scratch_table(root), "transfer": transfer_table(root), "health": health_table(root)}
+    tables |= {"scratch": scratch_table(root), "transfer": transfer_table(root), "health": health_table(root),
+               "wall": wall_table(root)}
     return {name: lines for name, lines in tables.items() if lines}
