@@ -145,13 +145,15 @@ def wall_table(root: Path) -> list[str]:
         for model, runs in evaluated(root, setting).items():
             if not all(run.stretches() for run in runs):
                 continue
-            stretches = [s for run in runs for s in run.stretches()]
+            per_seed = [run.stretches() for run in runs]
+            stretches = [s for seed in per_seed for s in seed]
             processors = sorted({f"{s.get('processor') or s['machine']} ({s['cpu_count']} cores)" for s in stretches})
+            threads = sorted({s["threads"] for s in stretches})
+            cells = (" / ".join(str(r.config().seed) for r in runs), " / ".join(wall_time(r) for r in runs),
+                     " / ".join(str(len(seed)) for seed in per_seed), ", ".join(processors),
+                     ", ".join(map(str, threads)))
             lines.append(f"| {setting} ({runs[0].config().total_steps:,} steps) | {label_of(model)} | "
-                         f"{' / '.join(str(r.config().seed) for r in runs)} | "
-                         f"{' / '.join(wall_time(r) for r in runs)} | "
-                         f"{' / '.join(str(len(r.stretches())) for r in runs)} | {', '.join(processors)} | "
-                         f"{', '.join(str(t) for t in sorted({s['threads'] for s in stretches}))} |")
+                         + " | ".join(cells) + " |")
     header = ["| setting | model | seeds | wall time | stretches | processors | threads |", "|" + "---|" * 7]
     return header + lines if lines else []
 
