@@ -43,8 +43,9 @@ def only_task(run: RunDir) -> dict:
     return task
 
 
-def wall_time(run: RunDir) -> str:
-    seconds = sum(s["wall_s"] for s in run.stretches())
+def wall_time(run: RunDir, stretches: list[dict] | None = None) -> str:
+    """The run's wall time over its stretches of training (history.json's, unless given)."""
+    seconds = sum(s["wall_s"] for s in (run.stretches() if stretches is None else stretches))
     return f"{seconds / 3600:.2f} h" if seconds >= 1800 else f"{seconds / 60:.1f} min"
 
 
@@ -143,13 +144,13 @@ def wall_table(root: Path) -> list[str]:
     lines = []
     for setting in ("multitask", "transfer", "scratch"):  # the order the sweep trains them
         for model, runs in evaluated(root, setting).items():
-            if not all(run.stretches() for run in runs):
-                continue
             per_seed = [run.stretches() for run in runs]
+            if not all(per_seed):
+                continue
             stretches = [s for seed in per_seed for s in seed]
             processors = sorted({f"{s.get('processor') or s['machine']} ({s['cpu_count']} cores)" for s in stretches})
             threads = sorted({s["threads"] for s in stretches})
-            cells = (" / ".join(str(r.config().seed) for r in runs), " / ".join(wall_time(r) for r in runs),
+            cells = (" / ".join(str(r.config().seed) for r in runs), " / ".join(map(wall_time, runs, per_seed)),
                      " / ".join(str(len(seed)) for seed in per_seed), ", ".join(processors),
                      ", ".join(map(str, threads)))
             lines.append(f"| {setting} ({runs[0].config().total_steps:,} steps) | {label_of(model)} | "
