@@ -71,3 +71,14 @@ def test_the_log_of_a_live_run_reads_without_the_row_it_is_still_writing(tmp_pat
     assert [r["update"] for r in run.log_rows()] == ["1"]
     steps, returns = run.curve()
     assert steps.tolist() == [100.0] and returns.tolist() == [0.25]
+
+
+def test_a_run_kept_without_its_network_has_a_complete_curve_only_if_its_log_reached_its_budget(tmp_path, agent):
+    run = RunDir(tmp_path)
+    run.write_config(to_dict(quick("multitask", "lambert")))  # 128 steps
+    run.log_file.write_text("update,step,return_mean\n1,64,0.25\n", encoding="utf-8")
+    assert not run.curve_is_complete()
+    run.log_file.write_text("update,step,return_mean\n1,64,0.25\n2,128,0.5\n", encoding="utf-8")
+    assert run.curve_is_complete() and not run.is_finished()  # no network to load, but the curve is whole
+    save_checkpoint(run.checkpoint, {"agent": agent.state_dict(), "update": 2, "step": 128, "complete": False})
+    assert not run.curve_is_complete()  # a network on disk decides: this one has not finished

@@ -14,11 +14,12 @@ RunCurves = dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]]
 
 
 def seed_dirs(runs: Path, setting: str, finished_only: bool = False) -> dict[str, list[RunDir]]:
-    """model -> its seed directories under RUNS/<setting>/ (with `finished_only`, those trained to their end)."""
+    """model -> its seed directories under RUNS/<setting>/ (with `finished_only`, those whose curve covers their
+    budget)."""
     found: dict[str, list[RunDir]] = {}
     for model_dir in sorted((Path(runs) / setting).glob("*")):
         seeds = [RunDir(d) for d in sorted(model_dir.glob("seed*"))]
-        seeds = [d for d in seeds if d.log_file.exists() and (not finished_only or d.is_finished())]
+        seeds = [d for d in seeds if d.log_file.exists() and (not finished_only or d.curve_is_complete())]
         if seeds:
             found[model_dir.name] = seeds
     return found
@@ -45,8 +46,8 @@ def load_per_mission(runs: Path, setting: str = "multitask") -> dict[str, list[d
 
 
 def unfinished_runs(runs: Path) -> list[RunDir]:
-    """The run directories under RUNS that have not trained to their end yet."""
-    return [d for s in SETTINGS for dirs in seed_dirs(runs, s).values() for d in dirs if not d.is_finished()]
+    """The run directories under RUNS whose curve does not cover their budget yet."""
+    return [d for s in SETTINGS for dirs in seed_dirs(runs, s).values() for d in dirs if not d.curve_is_complete()]
 
 
 def smoothed_curve(run: Path, window: int = 5) -> tuple[np.ndarray, np.ndarray]:

@@ -138,6 +138,14 @@ class RunDir:
         except FileNotFoundError:
             return False
 
+    def curve_is_complete(self) -> bool:
+        """Its log.csv covers the whole budget: the checkpoint or weights say so where the run kept them, else (a
+        run shipped without its network) the log's last row reached the config's total steps."""
+        if self.checkpoint.is_file() or self.weights.is_file():
+            return self.is_finished()
+        rows = self.log_rows() if self.is_run() else []
+        return bool(rows) and int(float(rows[-1]["step"])) >= self.config().total_steps
+
     def load_agent(self, device: str | torch.device = "cpu") -> tuple[ExperimentConfig, torch.nn.Module, Tokenizer]:
         """The run's config and its agent (in eval mode) with its latest weights, and the tokenizer."""
         weights = self.final_state()["agent"]
