@@ -26,6 +26,7 @@ from lambert_tutorial.tokenizer import Tokenizer
 
 REPO = Path(__file__).resolve().parents[1]  # the repository root of a source checkout
 SHIPPED = REPO / "results" / "small"  # the runs this project trained and ships
+FIRST_SWEEP = REPO / "results" / "first-sweep"  # its first sweep, at the values tuned on lamBERT alone (docs/first-sweep.md)
 OWN_RUNS = REPO / "runs" / "small"  # where TRAIN = True trains (resumes) the small preset
 
 

@@ -8,10 +8,10 @@ import pytest
 
 from lambert_tutorial.agents import MODEL_NAMES
 from lambert_tutorial.config import TUNED, from_dict, preset_config
-from lambert_tutorial.notebook import SHIPPED
+from lambert_tutorial.notebook import FIRST_SWEEP
 from lambert_tutorial.runs.directory import RunDir
 
-PROOF_RUN = SHIPPED / "multitask" / "lambert" / "seed0"
+PROOF_RUN = FIRST_SWEEP / "multitask" / "lambert" / "seed0"  # the first run of the first sweep
 # docs/ablations.md, "Chosen": B and lr made lamBERT read; the rest kept the paper's method (Algorithm 1, Table 1).
 # The first sweep trained every model with these.
 CHOSEN = {"minibatch_size": 144, "lr": 1e-3, "epochs": 4, "entropy_coef": 0.01, "grad_clip": "joint",
@@ -36,7 +36,7 @@ def test_the_tuned_values_are_apart_from_the_quick_and_starter_presets():
     assert preset_config("starter", "multitask", "cnn-gru", 0).ppo.minibatch_size == 256  # rl-starter-files' own
 
 
-def test_the_shipped_proof_run_trained_with_the_chosen_values_and_reads_both_tasks():
+def test_the_first_sweeps_proof_run_trained_with_the_chosen_values_and_reads_both_tasks():
     cfg = RunDir(PROOF_RUN).config()
     assert (cfg.preset, cfg.setting, cfg.total_steps) == ("small", "multitask", 806_400)
     assert chosen_values(cfg) == (CHOSEN, None, False)

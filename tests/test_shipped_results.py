@@ -80,7 +80,7 @@ def test_the_first_sweeps_tables_in_docs_are_what_tables_and_claims_print_for_th
     tables = doc.split("<!-- first sweep: tables -->\n", 1)[1].split("\n\n## ", 1)[0]
     assert tables == "\n\n".join(f"<!-- table {name} -->\n" + "\n".join(lines)
                                  for name, lines in result_tables(root).items())
-    claims = doc.split("<!-- first sweep: claims -->\n", 1)[1].strip("\n").splitlines()
+    claims = doc.split("<!-- first sweep: claims -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
     assert claims == claims_of(root)
 
 
@@ -91,9 +91,11 @@ def test_a_shipped_run_evaluated_again_gives_back_its_per_mission_figures(tmp_pa
     copy = RunDir(shutil.copytree(shipped.path, tmp_path / "seed0", ignore=shutil.ignore_patterns(RunDir.PER_MISSION)))
     again, before = evaluate(copy.path, EVAL_EPISODES, "cpu"), shipped.per_mission()
 
-    def played(result):  # the figures of the episodes played (the shipped file predates their intervals)
+    def played(result):  # the figures of the episodes played, their intervals over the episodes included
         kept = ("episodes", "return_mean", "counterfactual_mean", "per_task", "per_phrase")
-        return {k: v for k, v in flatten_config({k: result[k] for k in kept}).items() if not k.endswith("interval")}
+        flat = flatten_config({k: result[k] for k in kept})  # an interval is a [low, high] list: one key each
+        return {**{k: v for k, v in flat.items() if not isinstance(v, list)},
+                **{f"{k}[{i}]": x for k, v in flat.items() if isinstance(v, list) for i, x in enumerate(v)}}
 
     assert played(again) == pytest.approx(played(before), abs=1e-9)  # the same episodes, action for action
     word, shipped_word = again["color_word"], before["color_word"]  # floats another CPU may round apart in the end
@@ -123,27 +125,22 @@ def test_the_presets_tuned_values_are_what_the_protocol_chose_on_the_shipped_tun
             assert TUNED.get(model) == (choice.lr, choice.minibatch_size), model
 
 
-def test_every_run_of_the_new_sweep_so_far_trained_with_todays_preset_and_logged_its_health():
-    """The sweep at each model's tuned values, trained beside the first until its 27 runs are in (docs/ablations.md):
-    no run of it may come from other values or code without the health columns, no finished one collapsed, and
-    each evaluation gives its figures' intervals over the episodes."""
+@pytest.mark.parametrize("setting, model, seed", JOBS, ids=RUNS)
+def test_every_shipped_run_trained_with_todays_preset_logged_its_health_and_did_not_collapse(setting, model, seed):
+    """The sweep at each model's tuned values (docs/ablations.md): no run of it from other values or from code
+    without the health columns, none collapsed, and each evaluation gives its figures' intervals over the episodes."""
     from lambert_tutorial.config import to_dict
     from lambert_tutorial.health import HEALTH_COLUMNS
-    from lambert_tutorial.runs.directory import config_differences, run_dirs
+    from lambert_tutorial.runs.directory import config_differences
 
-    runs = run_dirs(REPO / "results" / "small-tuned")
-    assert runs  # its CNN+GRU runs at least
-    for run in runs:
-        cfg = run.config()
-        planned = preset_config("small", cfg.setting, cfg.model.name, cfg.seed)
-        assert config_differences(to_dict(cfg), to_dict(planned)) == [], run.path
-        assert set(HEALTH_COLUMNS) <= set(run.log_file.read_text().split("\n", 1)[0].split(",")), run.path
-        if run.per_mission_file.exists():
-            per_mission = run.per_mission()
-            assert not per_mission["health"]["collapsed"], run.path
-            for figures in (*per_mission["per_task"].values(), *per_mission["per_phrase"].values()):
-                (low, high), (gap_low, gap_high) = figures["interval"], figures["gap_interval"]
-                assert low <= figures["mean"] <= high and gap_low <= figures["gap"] <= gap_high, run.path
+    run = RunDir.of(SHIPPED, setting, model, seed)
+    assert config_differences(to_dict(run.config()), to_dict(preset_config("small", setting, model, seed))) == []
+    assert set(HEALTH_COLUMNS) <= set(run.log_file.read_text().split("\n", 1)[0].split(","))
+    per_mission = run.per_mission()
+    assert not per_mission["health"]["collapsed"]
+    for figures in (*per_mission["per_task"].values(), *per_mission["per_phrase"].values()):
+        (low, high), (gap_low, gap_high) = figures["interval"], figures["gap_interval"]
+        assert low <= figures["mean"] <= high and gap_low <= figures["gap"] <= gap_high
 
 
 def test_the_readmes_result_tables_are_what_tables_prints_for_the_shipped_runs():
@@ -152,7 +149,7 @@ def test_the_readmes_result_tables_are_what_tables_prints_for_the_shipped_runs()
     readme = (REPO / "README.md").read_text()
     tables = result_tables(SHIPPED)
     assert list(tables) == ["multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer",
-                            "wall"]
+                            "health", "wall"]
     assert readme.count("<!-- table ") == len(tables)
     for name, lines in tables.items():
         assert readme.split(f"<!-- table {name} -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == lines, name

@@ -104,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command(commands, "health", "is a run's network still responding to what it sees and is told: the health "
                 "measures of its log (health.py) on one rollout of its final model, and whether they read as a collapse",
-                "lambert-tutorial health --run results/small/multitask/lambert-noml/seed0", cmd_health)
+                "lambert-tutorial health --run results/first-sweep/multitask/lambert-noml/seed0", cmd_health)
     p.add_argument("--run", nargs="+", type=existing_dir, required=True, help="run directories (checkpoint or weights)")
     add_common(p)
 
@@ -145,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "with every thread against one run per thread at once")
     p.add_argument("--subnormals-run", type=existing_dir, metavar="RUN",
                    help="for the 'subnormals' stage: a trained run whose model is timed with subnormals kept and "
-                        "flushed, e.g. results/small/transfer/lambert-noml/seed1")
+                        "flushed, e.g. results/first-sweep/transfer/lambert-noml/seed1")
     add_common(p)
 
     p = command(commands, "tune", "the comparison's tuning protocol (docs/ablations.md): every model on the same grid "
