@@ -208,6 +208,25 @@ def paper(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
     return _experiment(setting, model, seed, "paper", total_steps=PAPER_STEPS, envs=envs, ppo=tuned_ppo(model))
 
 
+# The decisive paired experiment (docs/decisive.md): lamBERT against w/o ML where the returns leave room above.
+# Its candidate tasks and the rule by which its one-pair pilot picks among them were fixed in that doc before the
+# pilot ran; DECISIVE_TASKS names the pick.
+DECISIVE_CANDIDATES = {
+    "paper": ("MiniGrid-Fetch-8x8-N3-v0", GOTO_DOOR),  # the paper preset's multitask tasks
+    "harder": ("MiniGrid-Fetch-8x8-N3-v0", "MiniGrid-GoToDoor-8x8-v0"),  # if the pilot's pair ends above 0.9
+    "easier": ("MiniGrid-Fetch-6x6-N2-v0", "MiniGrid-GoToDoor-6x6-v0"),  # if it ends below 0.4
+}
+DECISIVE_TASKS = "paper"
+
+
+def decisive(setting: str = "multitask", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
+    """The small preset (budgets, tuned values) on the decisive experiment's multitask tasks; transfer to
+    GoToObject as in every preset."""
+    envs = EnvConfig(multitask=DECISIVE_CANDIDATES[DECISIVE_TASKS])
+    return _experiment(setting, model, seed, "decisive", total_steps=SMALL_STEPS[setting], envs=envs,
+                       ppo=tuned_ppo(model))
+
+
 def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> ExperimentConfig:
     """rl-starter-files' PPO defaults (16 x 128 frames, 4 epochs, batch 256, lr 1e-3), for comparisons with it."""
     return _experiment(
@@ -217,7 +236,7 @@ def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> 
     )
 
 
-PRESETS = {"quick": quick, "small": small, "paper": paper, "starter": starter}
+PRESETS = {"quick": quick, "small": small, "paper": paper, "decisive": decisive, "starter": starter}
 # Steps per run of the small preset, sized from measured CPU throughput (README "Presets"): lamBERT (B = 144) trains
 # at ~105 env steps/s in each of two one-thread jobs on 2 cores (AMD EPYC), so 175 updates per model and seed take
 # ~3.7 h and the whole `reproduce --preset small --jobs 2` (3 settings x 3 models x 3 seeds) about 12 hours.

@@ -11,11 +11,13 @@ from lambert_tutorial.runs.sweep import Job, JobOptions, sweep, sweep_jobs, swee
 from lambert_tutorial.runs.train import train
 
 
-def test_the_sweep_starts_multitask_then_transfer_then_scratch_lambert_models_first():
+def test_the_sweep_starts_multitask_then_transfer_then_scratch_seed_by_seed_lambert_models_first():
     order = sweep_jobs(seeds=(0, 1))
     assert [j.setting for j in order] == ["multitask"] * 6 + ["transfer"] * 6 + ["scratch"] * 6
-    assert order[:4] == [Job("multitask", "lambert", 0), Job("multitask", "lambert", 1),
-                         Job("multitask", "lambert-noml", 0), Job("multitask", "lambert-noml", 1)]
+    assert order[:4] == [Job("multitask", "lambert", 0), Job("multitask", "lambert-noml", 0),
+                         Job("multitask", "cnn-gru", 0), Job("multitask", "lambert", 1)]
+    assert sweep_jobs(seeds=(0,), settings=("multitask", "transfer")) == [
+        Job(s, m, 0) for s in ("multitask", "transfer") for m in ("lambert", "lambert-noml", "cnn-gru")]
 
 
 def test_a_transfer_run_waits_for_its_multitask_run_only_when_the_sweep_trains_that_too():

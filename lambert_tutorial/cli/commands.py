@@ -40,7 +40,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from lambert_tutorial.figures.paper import make_figures
     from lambert_tutorial.runs.sweep import JobOptions, default_jobs, sweep
 
-    episodes = args.episodes or (QUICK_EVAL_EPISODES if args.preset == "quick" else EVAL_EPISODES)
+    episodes = args.episodes if args.episodes is not None else \
+        QUICK_EVAL_EPISODES if args.preset == "quick" else EVAL_EPISODES
     options = JobOptions(episodes=episodes, device=args.device, overrides=tuple(args.set), command=args.command_line,
                          weights_only=args.final_weights_only, tensorboard=args.tensorboard)
     if args.tensorboard:  # before any run starts
@@ -50,11 +51,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
         if args.jobs is not None:
             raise ValueError("--jobs is for the sweep on this machine; on Ray, --ray-cpus sets each run's share")
-        ray_sweep(args.preset, args.out, address=args.ray, seeds=args.seeds, models=args.models, cpus=args.ray_cpus,
-                  gpus=args.ray_gpus, options=options)
+        ray_sweep(args.preset, args.out, address=args.ray, seeds=args.seeds, models=args.models,
+                  settings=args.settings, cpus=args.ray_cpus, gpus=args.ray_gpus, options=options)
     else:
-        sweep(args.preset, args.out, seeds=args.seeds, models=args.models, jobs=args.jobs or default_jobs(),
-              options=options)
+        sweep(args.preset, args.out, seeds=args.seeds, models=args.models, settings=args.settings,
+              jobs=args.jobs or default_jobs(), options=options)
     for path in make_figures(args.out, args.out / "figures"):
         print(f"wrote {path}")
     return 0

@@ -11,7 +11,7 @@ from lambert_tutorial import __version__
 from lambert_tutorial.agents import MODEL_NAMES
 from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli.args import (Parser, add_common, command, env_id, existing_dir, gif_file,
-                                       non_negative_float, positive_int, writable_dir)
+                                       non_negative_float, non_negative_int, positive_int, writable_dir)
 from lambert_tutorial.cli.commands import (EVAL_EPISODES, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare,
                                            cmd_demo, cmd_evaluate, cmd_figures, cmd_health, cmd_reproduce,
                                            cmd_summarize, cmd_tables, cmd_train, cmd_tune,
@@ -53,9 +53,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds of every setting and model")
     p.add_argument("--models", nargs="+", choices=MODEL_NAMES, default=list(MODEL_NAMES),
                    help="train these models' runs only (a transfer run needs its multitask run in OUT)")
-    p.add_argument("--episodes", type=positive_int,
-                   help=f"evaluation episodes per run and mission kind; default {EVAL_EPISODES}, quick preset "
-                        f"{QUICK_EVAL_EPISODES}")
+    p.add_argument("--settings", nargs="+", choices=SETTINGS, default=list(SETTINGS),
+                   help="train these settings' runs only (they start in the order multitask, transfer, scratch)")
+    p.add_argument("--episodes", type=non_negative_int,
+                   help=f"evaluation episodes per run and mission kind (0: no evaluation); default {EVAL_EPISODES}, "
+                        f"quick preset {QUICK_EVAL_EPISODES}")
     p.add_argument("--jobs", type=positive_int,
                    help="runs trained at once, the threads divided between them; default: one per core")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",

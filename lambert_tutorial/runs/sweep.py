@@ -24,7 +24,8 @@ from lambert_tutorial.runs.train import check_config, train
 from lambert_tutorial.runs.workers import worker_pool
 from lambert_tutorial.tokenizer import Tokenizer
 
-# Multitask first (transfer starts from it), the lamBERT models before the baseline; scratch last.
+# Multitask first (transfer starts from it), scratch last; within a setting seed by seed, the lamBERT models before
+# the baseline, so that a sweep cut short leaves whole pairs (lamBERT and w/o ML of one seed) to compare.
 SWEEP_ORDER = ("multitask", "transfer", "scratch")
 SEEDS = (0, 1, 2)  # the paper's three seeds per model
 
@@ -40,7 +41,7 @@ class Job(NamedTuple):
 
 def sweep_jobs(models=MODEL_NAMES, seeds=SEEDS, settings=SWEEP_ORDER) -> list[Job]:
     """The runs of a sweep in the order they start."""
-    return [Job(s, m, seed) for s in SWEEP_ORDER if s in settings for m in models for seed in seeds]
+    return [Job(s, m, seed) for s in SWEEP_ORDER if s in settings for seed in seeds for m in models]
 
 
 def sweep_plan(models=MODEL_NAMES, seeds=SEEDS, settings=SWEEP_ORDER) -> dict[Job, Job | None]:
