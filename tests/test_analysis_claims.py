@@ -52,8 +52,9 @@ def test_scratch_holds_when_the_lamberts_start_below_and_end_above_cnn_gru(tmp_p
         fake_run(tmp_path, "scratch", "cnn-gru", seed, rising(0.5, 0.6))
     c = claims.scratch_claim(tmp_path)
     assert c.verdict == HOLDS
-    # the last 20% of the ramps to 0.90, 0.91, 0.92 (updates 40-50): 0.81, 0.82, 0.83, and their bootstrap interval
-    assert re.search(r"lamBERT \(prop\.\) 0\.09 \[0\.08, 0\.10\] → 0\.82 \[0\.81, 0\.83\]", c.ours), c.ours
+    # the last 20% of the ramps to 0.90, 0.91, 0.92 (updates 41-50): 0.8173 + 0.01 seed, and their t interval:
+    # 0.8273 +- t(0.975, 2) 0.01 / sqrt(3) = 0.8273 +- 0.0248
+    assert re.search(r"lamBERT \(prop\.\) 0\.09 \[0\.07, 0\.12\] → 0\.83 \[0\.80, 0\.85\]", c.ours), c.ours
 
 
 def test_scratch_does_not_hold_when_cnn_gru_ends_above(tmp_path):
@@ -148,7 +149,8 @@ def test_fig5s_pattern_compares_go_to_the_with_fetchs_phrases_within_each_seed(t
         fake_run(tmp_path, "multitask", "lambert-noml", seed, [0.5], per_mission({"go to the": 0.1 * seed, **fetch}))
         fake_run(tmp_path, "multitask", "cnn-gru", seed, [0.5], per_mission({"go to the": door, **fetch}))
     c = claims.phrase_pattern_claim(tmp_path)
-    assert c.verdict == HOLDS and "CNN+GRU \"go to the\" minus Fetch's phrases 0.20 [0.15, 0.25]" in c.ours, c.ours
+    # CNN+GRU's gaps 0.15, 0.20, 0.25: 0.20 +- t(0.975, 2) 0.05 / sqrt(3) = 0.20 +- 0.12
+    assert c.verdict == HOLDS and "CNN+GRU \"go to the\" minus Fetch's phrases 0.20 [0.08, 0.32]" in c.ours, c.ours
     for seed, door in enumerate((0.5, 0.9, 0.75)):  # CNN+GRU's seeds on both sides of its Fetch phrases
         for model, said in (("lambert-noml", 0.0), ("cnn-gru", door)):
             fake_run(tmp_path / "spread", "multitask", model, seed, [0.5], per_mission({"go to the": said, **fetch}))
@@ -257,8 +259,8 @@ def test_the_attention_rows_need_a_finished_run_and_compare_with_the_untrained_n
 
 def test_the_table_has_a_row_per_claim_and_refuses_a_missing_directory(tmp_path):
     lines = claims_table(tmp_path)
-    assert len(lines) == 2 + 11 and all(UNTESTED in line for line in lines[2:])
-    assert "Multitask" in row_of(lines, "600–800k")
+    assert len(lines) == 2 + 14 and all(UNTESTED in line for line in lines[2:])
+    assert "Multitask" in row_of(lines, "highest at 600–800k")
     with pytest.raises(FileNotFoundError, match="nowhere"):
         claims_table(tmp_path / "nowhere")
 
@@ -286,8 +288,8 @@ def test_claims_beside_another_sweep_prints_each_verdict_on_both_and_whether_it_
     printed = capsys.readouterr().out.split("\n\n")
     assert printed[0].splitlines() == claims_table(after)  # the table of --runs comes first, as without --beside
     beside = printed[1].splitlines()
-    assert beside[0] == f"| claim (paper) | {before} | {after} | changed |" and len(beside) == 2 + 11
-    assert row_of(beside, "600–800k").endswith(f"| **{FAILS}** | **{HOLDS}** | yes |")
+    assert beside[0] == f"| claim (paper) | {before} | {after} | changed |" and len(beside) == 2 + 14
+    assert row_of(beside, "highest at 600–800k").endswith(f"| **{FAILS}** | **{HOLDS}** | yes |")
     assert row_of(beside, "From scratch").endswith(f"| **{UNTESTED}** | **{UNTESTED}** | no |")
     with pytest.raises(ValueError, match="different claims"):
         claims.verdicts_beside(claims.all_claims(after)[:-1], claims.all_claims(before), ("a", "b"))

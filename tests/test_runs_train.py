@@ -317,3 +317,26 @@ def test_transfer_needs_its_finished_multitask_checkpoint(tmp_path, capsys):
     before = files_of(tmp_path)
     assert f"the multitask run {source.parent} is not finished (step 64); resume it first" in refused(args, capsys)
     assert files_of(tmp_path) == before
+
+
+def test_one_seed_gives_lambert_and_wo_ml_the_same_network_and_first_rollout(tmp_path):
+    """Why claims pair lamBERT with w/o ML by seed: the two start alike and part at their first update."""
+    from lambert_tutorial.runs.directory import RunDir
+    from lambert_tutorial.runs.train import build
+    from lambert_tutorial.runtime import seed_everything
+    from lambert_tutorial.tokenizer import Tokenizer
+
+    starts, rows = {}, {}
+    for model in ("lambert", "lambert-noml"):
+        cfg = quick("scratch", model, seed=3)
+        cfg.rollout.n_steps, cfg.total_steps = 64, 4 * 64  # one update, long enough for episodes to end in it
+        training = build(cfg, RunDir(tmp_path / "built" / model), Tokenizer(), torch.device("cpu"),
+                         seed_everything(cfg.seed))
+        starts[model] = training.agent.state_dict()
+        rows[model] = read_log(train(cfg, tmp_path / "trained"))[0]
+    lambert, noml = starts["lambert"], starts["lambert-noml"]
+    assert lambert.keys() == noml.keys() and all(torch.equal(lambert[k], noml[k]) for k in noml)
+    rollout = ("return_mean", "return_std", "episodes")
+    assert float(rows["lambert"]["episodes"]) > 0
+    assert [rows["lambert"][c] for c in rollout] == [rows["lambert-noml"][c] for c in rollout]
+    assert rows["lambert"]["loss_ppo"] != rows["lambert-noml"]["loss_ppo"]  # the update is where they part

@@ -1,39 +1,43 @@
 """The paper's claims against our runs: one row per claim, our numbers, and a verdict computed from them.
 
-Every number is a mean over the seeds found with its 95% bootstrap interval over seeds (`intervals.interval`,
-scipy.stats.bootstrap, percentile method), of the return averaged over a window of the budget unless the row says
-otherwise. Each comparison a claim makes is a difference between two models (or a model and a threshold) whose
-interval either lies on the claimed side of 0 ("yes"), on the other side ("no"), or straddles it ("level"). A claim
-holds when every comparison says yes, does not hold when one says no, and is "level" otherwise: a difference inside
-the noise of the seeds is no verdict (so a claim that two models are the same reads "level" at best: seeds can
-fail to tell them apart, never show them equal). With a single seed there is no interval, and the means decide.
-Attention peak rates get binomial (Clopper-Pearson) intervals over observations instead. "not tested at this
-budget" where the runs a claim needs are missing. (A single run's `evaluate` figures carry their own intervals over
-its episodes, per_mission.json; a claim compares models over seeds, whose spread includes the episodes'.)
-
-With three seeds a bootstrap interval is crude (a resample has 10 distinct means) and narrower than the true
-uncertainty; it is still the honest minimum: a difference it does not separate from 0 is not a finding.
+Every number is a mean over the seeds found with its 95% t interval over seeds (`intervals.seed_interval`), of the
+return averaged over a window of the budget (`windows`) unless the row says otherwise. Each comparison a claim makes
+is a difference between two models (or a model and a threshold) whose interval either lies on the claimed side of 0
+("yes"), on the other side ("no"), or straddles it ("level"). lamBERT against w/o ML is paired by seed (the two start
+from the same network and the same first rollout), every other pair of models is compared by Welch's interval. A
+claim holds when every comparison says yes, does not hold when one says no, and is "level" otherwise: a difference
+inside the noise of the seeds is no verdict, and a level verdict names the smallest difference its runs could have
+detected (80% power, `intervals.detectable_difference`), the largest over its level comparisons. A claim that two
+models are the same reads "level" at best: seeds can fail to tell them apart, never show them equal. With a single
+seed there is no interval, and the means decide. Attention peak rates get binomial (Clopper-Pearson) intervals over
+observations instead. "not tested at this budget" where the runs a claim needs are missing. (A single run's
+`evaluate` figures carry their own intervals over its episodes, per_mission.json; a claim compares models over
+seeds, whose spread includes the episodes'.)
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from lambert_tutorial import windows
 from lambert_tutorial.agents import MODEL_NAMES, MODELS, make_agent
-from lambert_tutorial.analysis.curves import load_per_mission, seed_dirs, smoothed_curve
+from lambert_tutorial.analysis.curves import seed_dirs, smoothed_curve
 from lambert_tutorial.envs import VERB_PHRASES
 from lambert_tutorial.grounding import attention_peaks
-from lambert_tutorial.intervals import interval, rate_interval, with_interval
+from lambert_tutorial.intervals import detectable_difference, rate_interval, seed_interval, with_interval
 from lambert_tutorial.runs.directory import RunDir
 
 HOLDS, FAILS, LEVEL, UNTESTED = "holds", "does not hold", "level", "not tested at this budget"
-WINDOW = 0.2  # the share of the budget a windowed comparison averages over (its first or last 20%)
 LAMBERTS = tuple(m for m in MODEL_NAMES if MODELS[m].has_attention)  # the two BERT networks
 OTHERS = tuple(m for m in MODEL_NAMES if m != "lambert")  # the paper's comparison methods
+PAIRED = frozenset(LAMBERTS)  # models whose runs of one seed share their start, compared seed by seed
+
+PerSeed = dict[int, float]  # seed -> a run's figure
 
 
 @dataclass
@@ -42,30 +46,85 @@ class Claim:
     ours: str  # our numbers
     rule: str  # how the verdict follows from them
     verdict: str
+    detectable: float = math.nan  # a level verdict: the smallest difference its runs could have detected
+
+    @property
+    def verdict_text(self) -> str:
+        """The verdict, a level one with its detectable difference."""
+        if self.verdict == LEVEL and not math.isnan(self.detectable):
+            return f"{LEVEL} (no difference ≥ {self.detectable:.2f} detectable)"
+        return self.verdict
 
 
-def show(values) -> str:
-    values = np.asarray(values, dtype=float)
-    return with_interval(values.mean(), interval(values)) if len(values) > 1 else f"{values.mean():.2f}"
+@dataclass(frozen=True)
+class Direction:
+    sign: str  # yes | no | level
+    detectable: float = math.nan  # the smallest difference its test finds with 80% power; nan without an interval
 
 
-def direction(above, below=None, threshold: float = 0.0) -> str:
-    """Is mean(above) - mean(below) (or mean(above) - threshold) > 0 beyond the noise: yes, no or level."""
-    low, high = interval(above) if below is None else interval(above, below)
+def per_seed(dirs: list[RunDir], figure) -> PerSeed:
+    """{seed: figure(run)} of a model's runs."""
+    return {d.seed: figure(d) for d in dirs}
+
+
+def is_paired(a: str, b: str) -> bool:
+    """Whether two models' runs of one seed start alike (the two BERT networks)."""
+    return a != b and {a, b} <= PAIRED
+
+
+def samples(above: PerSeed, below: PerSeed | None, paired: bool):
+    """The two samples a comparison reads: seed-matched lists where paired (and 2+ seeds are shared), else all."""
     if below is None:
+        return list(above.values()), None, False
+    shared = sorted(set(above) & set(below))
+    if paired and len(shared) >= 2:
+        return [above[s] for s in shared], [below[s] for s in shared], True
+    return list(above.values()), list(below.values()), False
+
+
+def show(values: PerSeed | list) -> str:
+    values = np.asarray(list(values.values()) if isinstance(values, dict) else values, dtype=float)
+    return with_interval(values.mean(), seed_interval(values)) if len(values) > 1 else f"{values.mean():.2f}"
+
+
+def show_difference(above: PerSeed, below: PerSeed, paired: bool) -> str:
+    """mean(above) - mean(below) with its interval (paired by seed where `paired`), as '+0.03 [-0.01, +0.07]'."""
+    a, b, paired = samples(above, below, paired)
+    gap, bounds = float(np.mean(a) - np.mean(b)), seed_interval(a, b, paired)
+    text = with_interval(gap, bounds, "+.2f") if bounds[0] != bounds[1] else f"{gap:+.2f}"
+    return f"{text}{f', paired over {len(a)} seeds' if paired else ''}"
+
+
+def direction(above: PerSeed, below: PerSeed | None = None, threshold: float = 0.0,
+              paired: bool = False) -> Direction:
+    """Is mean(above) - mean(below) (or mean(above) - threshold) > 0 beyond the noise: yes, no or level. `paired`:
+    seed by seed, over the seeds both have."""
+    a, b, paired = samples(above, below, paired)
+    low, high = seed_interval(a, b, paired)
+    if b is None:
         low, high = low - threshold, high - threshold
     if low == high:  # no interval: the means decide
-        return "yes" if low > 0 else "no" if low < 0 else "level"
-    return "yes" if low > 0 else "no" if high < 0 else "level"
+        return Direction("yes" if low > 0 else "no" if low < 0 else "level")
+    sign = "yes" if low > 0 else "no" if high < 0 else "level"
+    return Direction(sign, detectable_difference(a, b, paired) if sign == "level" else math.nan)
 
 
-def verdict(directions) -> str:
+def between(above: str, below: str, values: dict[str, PerSeed]) -> Direction:
+    """`direction` of model `above` against model `below`, paired where their seeds share a start."""
+    return direction(values[above], values[below], paired=is_paired(above, below))
+
+
+def judged(claim: str, ours: str, rule: str, directions) -> Claim:
+    """The claim with the verdict its comparisons give: does not hold on one "no", holds on all "yes", else level
+    with the largest detectable difference among its level comparisons."""
     directions = list(directions)
-    return FAILS if "no" in directions else HOLDS if all(d == "yes" for d in directions) else LEVEL
-
-
-def mean(values) -> float:
-    return float(np.mean(values))
+    signs = [d.sign for d in directions]
+    if "no" in signs:
+        return Claim(claim, ours, rule, FAILS)
+    if all(s == "yes" for s in signs):
+        return Claim(claim, ours, rule, HOLDS)
+    level = [d.detectable for d in directions if d.sign == "level" and not math.isnan(d.detectable)]
+    return Claim(claim, ours, rule, LEVEL, max(level) if level else math.nan)
 
 
 def smoothed_at(run: Path, step: float) -> float:
@@ -75,11 +134,16 @@ def smoothed_at(run: Path, step: float) -> float:
     return float(smooth[before[-1]]) if len(before) else float("nan")
 
 
+def mean_in(run: Path, window: windows.Window) -> float:
+    """Mean logged return over the updates in `window`."""
+    steps, returns = smoothed_curve(run, window=1)
+    inside = window.holds(steps)
+    return float(returns[inside].mean()) if inside.any() else float("nan")
+
+
 def mean_between(run: Path, low: float, high: float) -> float:
-    """Mean logged return over the updates with `low` <= step <= `high`."""
-    steps, smooth = smoothed_curve(run, window=1)
-    inside = (steps >= low) & (steps <= high)
-    return float(smooth[inside].mean()) if inside.any() else float("nan")
+    """Mean logged return over the updates with `low` < step <= `high`."""
+    return mean_in(run, windows.Window(low, high, f"{low:,.0f}–{high:,.0f} steps"))
 
 
 def budget(runs: dict[str, list[Path]]) -> int:
@@ -93,7 +157,7 @@ def reached(runs: dict[str, list[Path]], models, step: float) -> bool:
     return all(runs.get(m) and all(smoothed_curve(d)[0][-1] >= step for d in runs[m]) for m in models)
 
 
-def seeds_note(runs: dict[str, list[Path]], models) -> str:
+def seeds_note(runs: dict[str, list], models) -> str:
     counts = {len(runs.get(m, [])) for m in models}
     return f" ({'/'.join(map(str, sorted(counts)))} seeds)" if counts != {3} else ""
 
@@ -110,13 +174,12 @@ def crossover_claim(root: Path, setting: str, claim: str) -> Claim:
     if not runs or not reached(runs, MODEL_NAMES, budget(runs)):
         return missing(claim, rule, f"{setting} runs of every model, to the end of their budget")
     end = budget(runs)
-    windows = {"first": (0, WINDOW * end), "last": ((1 - WINDOW) * end, end)}
-    at = {m: {w: [mean_between(d, *span) for d in runs[m]] for w, span in windows.items()} for m in MODEL_NAMES}
-    ours = "; ".join(f"{MODELS[m].label} {show(at[m]['first'])} → {show(at[m]['last'])}" for m in MODEL_NAMES)
+    spans = {"first": windows.first(end), "last": windows.last(end)}
+    at = {w: {m: per_seed(runs[m], lambda d: mean_in(d, span)) for m in MODEL_NAMES} for w, span in spans.items()}
+    ours = "; ".join(f"{MODELS[m].label} {show(at['first'][m])} → {show(at['last'][m])}" for m in MODEL_NAMES)
     ours = f"mean over the first → last 20% of {end:,.0f} steps: {ours}{seeds_note(runs, MODEL_NAMES)}"
-    return Claim(claim, ours, rule, verdict(
-        [direction(at["cnn-gru"]["first"], at[m]["first"]) for m in LAMBERTS] +
-        [direction(at[m]["last"], at["cnn-gru"]["last"]) for m in LAMBERTS]))
+    return judged(claim, ours, rule, [between("cnn-gru", m, at["first"]) for m in LAMBERTS] +
+                  [between(m, "cnn-gru", at["last"]) for m in LAMBERTS])
 
 
 def scratch_claim(root: Path) -> Claim:
@@ -129,33 +192,55 @@ def multitask_crossover_claim(root: Path) -> Claim:
                                               "and end above it")
 
 
-def multitask_claim(root: Path, low: float = 600_000, high: float = 800_000) -> Claim:
-    claim = "Multitask (Fetch + GoToDoor): lamBERT highest at 600–800k steps"
-    rule = "holds if lamBERT's mean return over 600–800k steps is above both others', beyond the 95% intervals"
+def multitask_claim(root: Path, window: windows.Window = windows.PAPER) -> Claim:
+    claim = f"Multitask (Fetch + GoToDoor): lamBERT highest at {window.name}"
+    rule = (f"holds if lamBERT's mean return over {window.name} is above both others', beyond the 95% "
+            "intervals (against w/o ML paired by seed)")
     runs = seed_dirs(root, "multitask")
-    if not runs or not reached(runs, MODEL_NAMES, high):
-        return missing(claim, rule, f"multitask runs of every model, to {high:,.0f} steps")
-    means = {m: [mean_between(d, low, high) for d in runs[m]] for m in MODEL_NAMES}
+    if not runs or not reached(runs, MODEL_NAMES, window.high):
+        return missing(claim, rule, f"multitask runs of every model, to {window.high:,.0f} steps")
+    means = {m: per_seed(runs[m], lambda d: mean_in(d, window)) for m in MODEL_NAMES}
     ours = "; ".join(f"{MODELS[m].label} {show(means[m])}" for m in MODEL_NAMES) + seeds_note(runs, MODEL_NAMES)
-    return Claim(claim, f"mean over 600–800k: {ours}", rule,
-                 verdict(direction(means["lambert"], means[m]) for m in OTHERS))
+    ours += f"; lamBERT − w/o ML {show_difference(means['lambert'], means['lambert-noml'], paired=True)}"
+    return judged(claim, f"mean over {window.name}: {ours}", rule, (between("lambert", m, means) for m in OTHERS))
+
+
+def per_mission_by_seed(root: Path, setting: str = "multitask") -> dict[str, dict[int, dict]]:
+    """model -> {seed: its per_mission.json} for the evaluated runs of a setting."""
+    found = {}
+    for model, dirs in seed_dirs(root, setting).items():
+        evaluated = {d.seed: d.per_mission() for d in dirs if d.per_mission_file.exists()}
+        if evaluated:
+            found[model] = evaluated
+    return found
+
+
+def phrase_means(per_mission: dict[str, dict[int, dict]]) -> dict[str, dict[str, PerSeed]]:
+    """model -> verb phrase -> {seed: mean reward}."""
+    return {m: {p: {s: e["per_phrase"][p]["mean"] for s, e in seeds.items()}
+                for p in next(iter(seeds.values()))["per_phrase"]} for m, seeds in per_mission.items()}
 
 
 def per_instruction_claim(root: Path) -> Claim:
     claim = "Per instruction (Fig. 5): lamBERT high on every verb phrase, the others weak on some"
     rule = ("does not hold if another model is above lamBERT on some verb phrase beyond the 95% interval over "
             "seeds; holds if not, and each other model is below lamBERT on some phrase beyond it; level otherwise")
-    per_mission = load_per_mission(root)
+    per_mission = per_mission_by_seed(root)
     if any(m not in per_mission for m in MODEL_NAMES):
         return missing(claim, rule, "per_mission.json of every multitask model")
-    values = {m: {p: [s[p] for s in seeds] for p in seeds[0]} for m, seeds in per_mission.items()}
-    means = {m: {p: mean(v) for p, v in phrases.items()} for m, phrases in values.items()}
-    worst = {m: min(means[m], key=means[m].get) for m in MODEL_NAMES}
+    values = phrase_means(per_mission)
+    worst = {m: min(values[m], key=lambda p: np.mean(list(values[m][p].values()))) for m in MODEL_NAMES}
     ours = "; ".join(f"{MODELS[m].label} lowest on \"{worst[m]}\" {show(values[m][worst[m]])}" for m in MODEL_NAMES)
-    against = {m: {p: direction(values["lambert"][p], values[m][p]) for p in values["lambert"]} for m in OTHERS}
-    if any(d == "no" for m in OTHERS for d in against[m].values()):
+    against = {m: {p: direction(values["lambert"][p], values[m][p], paired=is_paired("lambert", m))
+                   for p in values["lambert"]} for m in OTHERS}
+    if any(d.sign == "no" for m in OTHERS for d in against[m].values()):
         return Claim(claim, ours, rule, FAILS)
-    return Claim(claim, ours, rule, HOLDS if all("yes" in against[m].values() for m in OTHERS) else LEVEL)
+    if all(any(d.sign == "yes" for d in against[m].values()) for m in OTHERS):
+        return Claim(claim, ours, rule, HOLDS)
+    # level: some other model is nowhere below lamBERT beyond the noise; what its phrases could have shown
+    level = [min(d.detectable for d in against[m].values()) for m in OTHERS
+             if not any(d.sign == "yes" for d in against[m].values())]
+    return Claim(claim, ours, rule, LEVEL, max(level))
 
 
 def phrase_pattern_claim(root: Path, door_phrase: str = VERB_PHRASES[0]) -> Claim:
@@ -165,15 +250,15 @@ def phrase_pattern_claim(root: Path, door_phrase: str = VERB_PHRASES[0]) -> Clai
     rule = (f"holds if, per seed, w/o ML's return on \"{door_phrase}\" minus its mean over Fetch's five phrases is "
             "below 0 and CNN+GRU's above 0, each beyond its 95% interval over seeds; does not hold if one is on the "
             "other side beyond it; level otherwise")
-    per_mission = load_per_mission(root)
+    per_mission = per_mission_by_seed(root)
     if any(m not in per_mission for m in OTHERS):
         return missing(claim, rule, "per_mission.json of the multitask w/o ML and CNN+GRU")
-    gaps = {m: [s[door_phrase] - mean([v for p, v in s.items() if p != door_phrase]) for s in per_mission[m]]
-            for m in OTHERS}
+    values = phrase_means(per_mission)
+    gaps = {m: {s: values[m][door_phrase][s] - np.mean([v[s] for p, v in values[m].items() if p != door_phrase])
+                for s in values[m][door_phrase]} for m in OTHERS}
     ours = "; ".join(f"{MODELS[m].label} \"{door_phrase}\" minus Fetch's phrases {show(g)}" for m, g in gaps.items())
-    negated = [-g for g in gaps["lambert-noml"]]
-    return Claim(claim, ours + seeds_note(per_mission, OTHERS), rule,
-                 verdict([direction(negated), direction(gaps["cnn-gru"])]))
+    negated = {s: -g for s, g in gaps["lambert-noml"].items()}
+    return judged(claim, ours + seeds_note(per_mission, OTHERS), rule, [direction(negated), direction(gaps["cnn-gru"])])
 
 
 def transfer_claim(root: Path) -> Claim:
@@ -181,28 +266,28 @@ def transfer_claim(root: Path) -> Claim:
             "and highest"
     rule = ("holds if each model's mean return over the transfer budget is above its scratch runs' over the same "
             "steps, and lamBERT's is the highest, over the budget and over its last 20%, each difference beyond its "
-            "95% interval over seeds; level if one is inside")
+            "95% interval over seeds (against w/o ML paired by seed); level if one is inside")
     transfer, scratch = seed_dirs(root, "transfer"), seed_dirs(root, "scratch")
     if not transfer or not reached(transfer, MODEL_NAMES, budget(transfer)):
         return missing(claim, rule, "transfer runs of every model, to the end of their budget")
     end = budget(transfer)
     if not reached(scratch, MODEL_NAMES, end):
         return missing(claim, rule, f"scratch runs of every model, to the transfer budget of {end:,} steps")
-    area = {m: [mean_between(d, 0, end) for d in transfer[m]] for m in MODEL_NAMES}
-    base = {m: [mean_between(d, 0, end) for d in scratch[m]] for m in MODEL_NAMES}
-    final = {m: [mean_between(d, (1 - WINDOW) * end, end) for d in transfer[m]] for m in MODEL_NAMES}
+    area = {m: per_seed(transfer[m], lambda d: mean_in(d, windows.whole(end))) for m in MODEL_NAMES}
+    base = {m: per_seed(scratch[m], lambda d: mean_in(d, windows.whole(end))) for m in MODEL_NAMES}
+    final = {m: per_seed(transfer[m], lambda d: mean_in(d, windows.last(end))) for m in MODEL_NAMES}
     ours = "; ".join(f"{MODELS[m].label} {show(area[m])} (scratch {show(base[m])}), last 20% {show(final[m])}"
                      for m in MODEL_NAMES)
+    # a transfer run and a scratch run of one seed start from different networks: Welch, not paired
     directions = ([direction(area[m], base[m]) for m in MODEL_NAMES]
-                  + [direction(area["lambert"], area[m]) for m in OTHERS]
-                  + [direction(final["lambert"], final[m]) for m in OTHERS])
-    return Claim(claim, f"mean over 0–{end:,.0f} steps: {ours}{seeds_note(transfer, MODEL_NAMES)}", rule,
-                 verdict(directions))
+                  + [between("lambert", m, area) for m in OTHERS] + [between("lambert", m, final) for m in OTHERS])
+    return judged(claim, f"mean over 0–{end:,.0f} steps: {ours}{seeds_note(transfer, MODEL_NAMES)}", rule,
+                  directions)
 
 
 def transfer_others_claim(root: Path) -> Claim:
-    """A claim of sameness: three seeds can fail to tell two models apart, never show them equal, so its best
-    verdict is "level"."""
+    """A claim of sameness: seeds can fail to tell two models apart, never show them equal, so its best verdict is
+    "level"."""
     claim = "Transfer: lamBERT (w/o ML) and CNN+GRU obtain almost the same return"
     rule = ("level (what the paper's \"almost the same\" predicts) if the difference of their mean returns over the "
             "transfer budget is inside its 95% interval over seeds; does not hold if one is above the other beyond it")
@@ -210,28 +295,55 @@ def transfer_others_claim(root: Path) -> Claim:
     if not runs or not reached(runs, OTHERS, budget(runs)):
         return missing(claim, rule, "transfer runs of w/o ML and CNN+GRU, to the end of their budget")
     end = budget(runs)
-    noml, cnn_gru = ([mean_between(d, 0, end) for d in runs[m]] for m in OTHERS)
-    bounds, gap = interval(noml, cnn_gru), mean(noml) - mean(cnn_gru)
-    ours = "; ".join(f"{MODELS[m].label} {show(v)}" for m, v in zip(OTHERS, (noml, cnn_gru)))
-    ours += f"; difference {with_interval(gap, bounds, '+.2f') if bounds[0] != bounds[1] else f'{gap:+.2f}'}"
+    values = {m: per_seed(runs[m], lambda d: mean_in(d, windows.whole(end))) for m in OTHERS}
+    ours = "; ".join(f"{MODELS[m].label} {show(v)}" for m, v in values.items())
+    ours += f"; difference {show_difference(values['lambert-noml'], values['cnn-gru'], paired=False)}"
+    found = between("lambert-noml", "cnn-gru", values)
     return Claim(claim, f"mean over 0–{end:,.0f} steps: {ours}{seeds_note(runs, OTHERS)}", rule,
-                 LEVEL if direction(noml, cnn_gru) == "level" else FAILS)
+                 LEVEL if found.sign == "level" else FAILS, found.detectable)
 
 
 def reading_claim(root: Path) -> Claim:
     claim = "(Ours, not the paper's) each model reads its instruction: counterfactual gap on both multitask tasks"
     rule = ("holds if every model's gap (return under the true mission minus under another of the scene) is above "
             "0.2 on each task beyond the 95% interval over seeds; does not hold if one is below it beyond it")
-    gaps: dict[str, dict[str, list[float]]] = {}
-    for model, dirs in seed_dirs(root, "multitask").items():
-        for d in dirs:
-            for task, v in (d.per_mission() or {"per_task": {}})["per_task"].items():
-                gaps.setdefault(model, {}).setdefault(task, []).append(v["gap"])
+    gaps: dict[str, dict[str, PerSeed]] = {}
+    for model, seeds in per_mission_by_seed(root).items():
+        for seed, evaluation in seeds.items():
+            for task, v in evaluation["per_task"].items():
+                gaps.setdefault(model, {}).setdefault(task, {})[seed] = v["gap"]
     if any(m not in gaps for m in MODEL_NAMES):
         return missing(claim, rule, "per_mission.json of every multitask model")
     ours = "; ".join(f"{MODELS[m].label} " + ", ".join(f"{t.split('-')[0]} {show(g)}" for t, g in gaps[m].items())
                      for m in MODEL_NAMES)
-    return Claim(claim, ours, rule, verdict(direction(g, threshold=0.2) for m in MODEL_NAMES for g in gaps[m].values()))
+    return judged(claim, ours, rule, (direction(g, threshold=0.2) for m in MODEL_NAMES for g in gaps[m].values()))
+
+
+# The paper's question, setting by setting: what the mask loss does, lamBERT against w/o ML paired by seed, over the
+# window each setting's figure is read at (the paper: multitask at 600-800k, transfer over its whole budget).
+MASK_LOSS_WINDOWS = {"scratch": windows.last, "multitask": lambda budget: windows.PAPER, "transfer": windows.whole}
+
+
+def mask_loss_claims(root: Path) -> list[Claim]:
+    """One row per setting: lamBERT minus w/o ML, paired by seed."""
+    rows = []
+    for setting, window_of in MASK_LOSS_WINDOWS.items():
+        runs = seed_dirs(root, setting)
+        claim = f"The mask loss helps ({setting}): lamBERT above w/o ML"
+        rule = ("holds if lamBERT minus w/o ML, paired by seed, is above 0 beyond its 95% paired t interval; does "
+                "not hold if below it; level otherwise")
+        if not runs or not all(runs.get(m) for m in LAMBERTS):
+            rows.append(missing(claim, rule, f"{setting} runs of lamBERT and w/o ML"))
+            continue
+        window = window_of(budget(runs))
+        if not reached(runs, LAMBERTS, window.high):
+            rows.append(missing(claim, rule, f"{setting} runs of lamBERT and w/o ML, to {window.high:,.0f} steps"))
+            continue
+        values = {m: per_seed(runs[m], lambda d: mean_in(d, window)) for m in LAMBERTS}
+        ours = (f"mean over {window.name}: lamBERT − w/o ML "
+                f"{show_difference(values['lambert'], values['lambert-noml'], paired=True)}")
+        rows.append(judged(claim, ours, rule, [between("lambert", "lambert-noml", values)]))
+    return rows
 
 
 ATTENTION_KINDS = {"type_on_object_or_door": "a type head peaks on objects and doors",
@@ -268,8 +380,8 @@ def attention_claims(root: Path, layer: int = 1) -> list[Claim]:
     return rows
 
 
-CLAIMS = (scratch_claim, multitask_crossover_claim, multitask_claim, per_instruction_claim, phrase_pattern_claim,
-          transfer_claim, transfer_others_claim, attention_claims, reading_claim)
+CLAIMS = (mask_loss_claims, scratch_claim, multitask_crossover_claim, multitask_claim, per_instruction_claim,
+          phrase_pattern_claim, transfer_claim, transfer_others_claim, attention_claims, reading_claim)
 
 
 def all_claims(root: Path) -> list[Claim]:
@@ -286,7 +398,7 @@ def all_claims(root: Path) -> list[Claim]:
 def table_of(claims: list[Claim]) -> list[str]:
     """The markdown table of judged claims: the paper's claim, our numbers, the verdict, its rule."""
     lines = ["| claim (paper) | ours | verdict | rule |", "|---|---|---|---|"]
-    return lines + [f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.rule} |" for c in claims]
+    return lines + [f"| {c.claim} | {c.ours} | **{c.verdict_text}** | {c.rule} |" for c in claims]
 
 
 def claims_table(root: Path) -> list[str]:
@@ -300,5 +412,6 @@ def verdicts_beside(claims: list[Claim], before: list[Claim], names: tuple[str, 
     if [c.claim for c in before] != [c.claim for c in claims]:
         raise ValueError("the two sweeps were judged on different claims")
     lines = [f"| claim (paper) | {names[0]} | {names[1]} | changed |", "|---|---|---|---|"]
-    return lines + [f"| {c.claim} | **{b.verdict}** | **{c.verdict}** | {'yes' if b.verdict != c.verdict else 'no'} |"
+    return lines + [f"| {c.claim} | **{b.verdict_text}** | **{c.verdict_text}** | "
+                    f"{'yes' if b.verdict != c.verdict else 'no'} |"
                     for b, c in zip(before, claims)]

@@ -18,7 +18,7 @@ def seed_dirs(runs: Path, setting: str, finished_only: bool = False) -> dict[str
     budget)."""
     found: dict[str, list[RunDir]] = {}
     for model_dir in sorted((Path(runs) / setting).glob("*")):
-        seeds = [RunDir(d) for d in sorted(model_dir.glob("seed*"))]
+        seeds = sorted((RunDir(d) for d in model_dir.glob("seed*")), key=lambda d: d.seed)
         seeds = [d for d in seeds if d.log_file.exists() and (not finished_only or d.curve_is_complete())]
         if seeds:
             found[model_dir.name] = seeds

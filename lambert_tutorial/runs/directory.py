@@ -53,6 +53,11 @@ class RunDir:
         path = Path(path)
         return cls(path.parent if path.suffix == ".pt" else path)
 
+    @property
+    def seed(self) -> int:
+        """The seed its directory is named by (seed<S>)."""
+        return int(self.path.name.removeprefix("seed"))
+
     def __fspath__(self) -> str:
         return os.fspath(self.path)
 

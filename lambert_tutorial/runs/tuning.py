@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from lambert_tutorial import windows
 from lambert_tutorial.agents import MODEL_NAMES, MODELS
 from lambert_tutorial.config import PPOConfig
 from lambert_tutorial.health import is_collapsed
@@ -31,7 +32,6 @@ SETTING = "multitask"  # where the paper's headline comparison is
 LRS = (3e-4, 1e-3)
 MINIBATCHES = (144, 576)
 SEEDS = (100, 101)  # apart from the sweep's seeds 0-2, so that the sweep's runs are not the ones that chose
-LAST_SHARE = 0.2  # the selection reads the last 20% of the budget
 TIE = 0.01  # mean returns closer than this are a tie: the lower lr wins, then the larger B (fewer steps)
 EVAL_EPISODES = 1000
 FOLLOWUP_SEEDS = {"cnn-gru": (100, 101, 102), "bert": (100,)}  # the time limit and transfer at the chosen point
@@ -209,9 +209,10 @@ def link_reset_sources(out: Path, transfer: list[Task]) -> None:
 
 def run_summary(run: RunDir | Path) -> dict:
     """What the selection and docs/ablations.md read from one finished run: the mean training return over the
-    last LAST_SHARE of its updates, whether it collapsed there, the health at its end, and its wall time."""
+    last 20% of its budget (`windows.last`; of the steps logged so far, before it finishes), whether it collapsed there, the health at its end, and its wall time."""
     rows = RunDir(run).log_numbers()
-    tail = rows[-max(1, round(LAST_SHARE * len(rows))):]
+    window = windows.last(rows[-1]["step"])  # the budget, once the run has finished; before, what it logged so far
+    tail = [r for r in rows if window.holds(r["step"])]
     health_rows = [r for r in tail if not math.isnan(r.get("pi_spread", math.nan))]
     returns = [r["return_mean"] for r in tail if not math.isnan(r["return_mean"])]  # none yet: early in a run
     return {"last_return": statistics.fmean(returns) if returns else math.nan,
@@ -311,7 +312,8 @@ def followup_report(out: Path, models=MODEL_NAMES) -> list[str]:
             run = RunDir.of(Path(out) / directory, "transfer", model, seed)
             rows = run.log_numbers() if run.per_mission_file.exists() else []
             returns = [r["return_mean"] for r in rows if not math.isnan(r["return_mean"])]
-            last = returns[-max(1, round(LAST_SHARE * len(returns))):]
+            last = [r["return_mean"] for r in rows if windows.last(rows[-1]["step"]).holds(r["step"])
+                    and not math.isnan(r["return_mean"])]
             cells += [f"{np.mean(returns):.3f}", f"{np.mean(last):.3f}"] if returns else ["—", "—"]
         terminal, bootstrap, carry, carry_last, reset, reset_last = cells
         lines.append(f"| {model} | {point} | {seed} | {terminal} | {bootstrap} | {carry} | {reset} | {carry_last} | "
