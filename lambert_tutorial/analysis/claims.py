@@ -47,6 +47,7 @@ class Claim:
     rule: str  # how the verdict follows from them
     verdict: str
     detectable: float = math.nan  # a level verdict: the smallest difference its runs could have detected
+    key: str = ""  # its name in prose about verdicts: <!-- claim KEY --> (CLAIM_KEYS)
 
     @property
     def verdict_text(self) -> str:
@@ -384,14 +385,23 @@ CLAIMS = (mask_loss_claims, scratch_claim, multitask_crossover_claim, multitask_
           phrase_pattern_claim, transfer_claim, transfer_others_claim, attention_claims, reading_claim)
 
 
+# Each row's name, in the table's order: what a sentence about a verdict tags itself with, <!-- claim KEY -->, so
+# that tests/test_verdict_prose.py can hold the sentence to the row.
+CLAIM_KEYS = ("mask-loss-scratch", "mask-loss-multitask", "mask-loss-transfer", "scratch-crossover",
+              "multitask-crossover", "multitask-highest", "per-instruction", "fig5-pattern", "transfer",
+              "transfer-sameness", "attention-type", "attention-color", "attention-word", "reading")
+
+
 def all_claims(root: Path) -> list[Claim]:
-    """Every claim judged against the runs under `root`, in the table's order."""
+    """Every claim judged against the runs under `root`, in the table's order, each with its key."""
     if not Path(root).is_dir():
         raise FileNotFoundError(f"runs directory {root} does not exist")
     found = []
     for make in CLAIMS:
         made = make(Path(root))
         found += made if isinstance(made, list) else [made]
+    for key, claim in zip(CLAIM_KEYS, found, strict=True):
+        claim.key = key
     return found
 
 
