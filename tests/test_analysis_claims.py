@@ -293,3 +293,29 @@ def test_claims_beside_another_sweep_prints_each_verdict_on_both_and_whether_it_
     assert row_of(beside, "From scratch").endswith(f"| **{UNTESTED}** | **{UNTESTED}** | no |")
     with pytest.raises(ValueError, match="different claims"):
         claims.verdicts_beside(claims.all_claims(after)[:-1], claims.all_claims(before), ("a", "b"))
+
+
+def test_the_mask_loss_rows_pair_lambert_with_wo_ml_by_seed(tmp_path):
+    for seed, level in enumerate((0.5, 0.7, 0.9)):  # the seeds spread widely; lamBERT is 0.02-0.04 above in each
+        fake_run(tmp_path, "multitask", "lambert", seed, [level + 0.02 + 0.01 * seed] * 100)
+        fake_run(tmp_path, "multitask", "lambert-noml", seed, [level] * 100)
+    scratch, multitask, transfer = claims.mask_loss_claims(tmp_path)
+    assert multitask.verdict == HOLDS and "+0.03 [+0.01, +0.05], paired over 3 seeds" in multitask.ours, multitask.ours
+    assert scratch.verdict == transfer.verdict == UNTESTED
+    # unpaired, the same numbers are inside the noise of the seeds' spread
+    assert claims.direction({0: 0.52, 1: 0.73, 2: 0.94}, {0: 0.5, 1: 0.7, 2: 0.9}).sign == "level"
+    for seed in (1, 2):  # w/o ML ahead in each of two seeds: a paired "does not hold"
+        fake_run(tmp_path / "ahead", "multitask", "lambert", seed, [0.6 + 0.1 * seed] * 100)
+        fake_run(tmp_path / "ahead", "multitask", "lambert-noml", seed, [0.65 + 0.1 * seed + 0.001 * seed] * 100)
+    assert claims.mask_loss_claims(tmp_path / "ahead")[1].verdict == FAILS
+
+
+def test_a_level_verdict_names_the_smallest_difference_its_runs_could_have_detected(tmp_path):
+    for seed, (a, b) in enumerate(((0.5, 0.52), (0.7, 0.66), (0.9, 0.91))):
+        fake_run(tmp_path, "multitask", "lambert", seed, [a] * 100)
+        fake_run(tmp_path, "multitask", "lambert-noml", seed, [b] * 100)
+    row = claims.mask_loss_claims(tmp_path)[1]
+    differences = [-0.02, 0.04, -0.01]  # paired: SD 0.032 over 3 pairs
+    assert row.verdict == LEVEL and row.detectable == pytest.approx(
+        claims.detectable_difference(differences), rel=1e-9)
+    assert row.verdict_text == f"level (no difference ≥ {row.detectable:.2f} detectable)" and 0.1 < row.detectable < 0.2

@@ -325,22 +325,30 @@ def reading_claim(root: Path) -> Claim:
 MASK_LOSS_WINDOWS = {"scratch": windows.last, "multitask": lambda budget: windows.PAPER, "transfer": windows.whole}
 
 
+def mask_loss_pairs(root: Path, setting: str) -> tuple[windows.Window, dict[str, PerSeed]] | None:
+    """(the window, {model: {seed: mean return over it}}) of lamBERT and w/o ML in a setting, the window each
+    setting's figure is read at; None where either model's runs are missing or have not reached its end."""
+    runs = seed_dirs(root, setting)
+    if not runs or not all(runs.get(m) for m in LAMBERTS):
+        return None
+    window = MASK_LOSS_WINDOWS[setting](budget(runs))
+    if not reached(runs, LAMBERTS, window.high):
+        return None
+    return window, {m: per_seed(runs[m], lambda d: mean_in(d, window)) for m in LAMBERTS}
+
+
 def mask_loss_claims(root: Path) -> list[Claim]:
     """One row per setting: lamBERT minus w/o ML, paired by seed."""
     rows = []
-    for setting, window_of in MASK_LOSS_WINDOWS.items():
-        runs = seed_dirs(root, setting)
+    for setting in MASK_LOSS_WINDOWS:
         claim = f"The mask loss helps ({setting}): lamBERT above w/o ML"
         rule = ("holds if lamBERT minus w/o ML, paired by seed, is above 0 beyond its 95% paired t interval; does "
                 "not hold if below it; level otherwise")
-        if not runs or not all(runs.get(m) for m in LAMBERTS):
-            rows.append(missing(claim, rule, f"{setting} runs of lamBERT and w/o ML"))
+        found = mask_loss_pairs(root, setting)
+        if found is None:
+            rows.append(missing(claim, rule, f"{setting} runs of lamBERT and w/o ML, to the end of their window"))
             continue
-        window = window_of(budget(runs))
-        if not reached(runs, LAMBERTS, window.high):
-            rows.append(missing(claim, rule, f"{setting} runs of lamBERT and w/o ML, to {window.high:,.0f} steps"))
-            continue
-        values = {m: per_seed(runs[m], lambda d: mean_in(d, window)) for m in LAMBERTS}
+        window, values = found
         ours = (f"mean over {window.name}: lamBERT − w/o ML "
                 f"{show_difference(values['lambert'], values['lambert-noml'], paired=True)}")
         rows.append(judged(claim, ours, rule, [between("lambert", "lambert-noml", values)]))
