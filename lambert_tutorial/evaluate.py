@@ -22,6 +22,14 @@ from lambert_tutorial.tokenizer import Tokenizer
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes are seeded apart from the training ones
 
 
+def episode_plan(cfg: ExperimentConfig, episodes: int) -> tuple[int, int]:
+    """(envs, episodes per env) that `play_episodes` uses for `episodes` asked: as many envs as the run trained
+    with, at most `episodes`, a multiple of its tasks; whole episodes in each."""
+    n_tasks = len(cfg.env_ids)
+    n_envs = n_tasks * max(1, min(cfg.rollout.n_envs, episodes) // n_tasks)
+    return n_envs, math.ceil(episodes / n_envs)
+
+
 def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: int, device,
                   counterfactual: bool = False) -> list[Episode]:
     """The first `ceil(episodes / n_envs)` episodes of each env, acting with the sampled policy as in training.
@@ -29,9 +37,7 @@ def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: 
     The scenes depend only on the run's seed, so `counterfactual=True` plays the same scenes under missions that
     name another door or object of each (envs.CounterfactualMission).
     """
-    n_tasks = len(cfg.env_ids)
-    n_envs = n_tasks * max(1, min(cfg.rollout.n_envs, episodes) // n_tasks)
-    quota = math.ceil(episodes / n_envs)
+    n_envs, quota = episode_plan(cfg, episodes)
     envs = make_vector_env(cfg.env_ids, n_envs, counterfactual=counterfactual)
     collector = RolloutCollector(envs, tokenizer, agent, device)
     collector.reset(cfg.seed + EVAL_SEED_OFFSET)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import atexit
+import hashlib
 import math
 import os
 import shutil
@@ -30,6 +31,30 @@ FIRST_SWEEP = REPO / "results" / "first-sweep"  # its first sweep, at the values
 OWN_RUNS = REPO / "runs" / "small"  # where TRAIN = True trains (resumes) the small preset
 
 
+# What a run writes while it trains, and nothing a notebook reads: left out of the fingerprint
+NOT_READ = (RunDir.CHECKPOINT, RunDir.LOCK, RunDir.HOLDER)
+
+
+def _read_by_notebooks(path: Path) -> bool:
+    """A file of results/ that a notebook may read: not a training run's scratch, and not in a run still training
+    (its log grows every update; a notebook reads a run once it has finished)."""
+    if path.name in NOT_READ or path.name.startswith("."):
+        return False
+    run = next((d for d in path.parents if (d / RunDir.CONFIG).exists() and (d / RunDir.LOG).exists()), None)
+    return run is None or RunDir(run).curve_is_complete()
+
+
+def results_fingerprint(directories: Sequence[Path]) -> str:
+    """A short hash of every file under `directories` that a notebook may read (paths and contents): a notebook
+    prints it beside its outputs, and tests/test_notebooks_current.py recomputes it, so that outputs computed from
+    other runs than the shipped ones fail the suite."""
+    digest = hashlib.sha256()
+    for directory in directories:
+        for path in sorted(p for p in Path(directory).rglob("*") if p.is_file() and _read_by_notebooks(p)):
+            digest.update(path.relative_to(REPO).as_posix().encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()[:16]
+
+
 @dataclass
 class Parameters:
     """A notebook's mode: which preset and seeds, where the runs are, and whether the notebook trains them."""
@@ -39,13 +64,18 @@ class Parameters:
     preset: str
     seeds: list[int]
     runs: Path
+    also_reads: tuple[Path, ...] = ()  # other directories of results/ the notebook reads in its default mode
 
     def describe(self) -> str:
         if self.quick:
             return ("quick mode: the quick preset (2 tiny updates per run: the machinery, not learning), "
                     "trained in a fresh temporary directory (P.runs), removed when the kernel exits")
-        verb = "training (or resuming)" if self.trains else "reading the shipped runs"
-        return f"{verb}: preset {self.preset!r}, seeds {self.seeds}, runs under {self.where}"
+        if self.trains:
+            return f"training (or resuming): preset {self.preset!r}, seeds {self.seeds}, runs under {self.where}"
+        read = (self.runs, *self.also_reads)
+        return (f"reading the shipped runs: preset {self.preset!r}, seeds {self.seeds}, runs under {self.where}\n"
+                f"results fingerprint {results_fingerprint(read)} of "
+                + ", ".join(d.relative_to(REPO).as_posix() for d in read))
 
     @property
     def where(self) -> Path:
@@ -75,10 +105,11 @@ def _temporary_directory(prefix: str) -> Path:
     return runs
 
 
-def parameters(train_yourself: bool = False, needs: tuple[str, ...] = ()) -> Parameters:
+def parameters(train_yourself: bool = False, needs: tuple[str, ...] = (), also_reads: tuple[str, ...] = ()) -> Parameters:
     """Quick mode (LAMBERT_QUICK=1): a fresh temporary directory, never results/ or runs/. Otherwise the shipped
     results/small, read only (its runs of the settings in `needs` finished: Parameters.require), or with
-    `train_yourself` the small preset trained under runs/small."""
+    `train_yourself` the small preset trained under runs/small. `also_reads`: the other directories of results/
+    (e.g. "tuning") the notebook reads in its default mode, for the fingerprint its first output prints."""
     if os.environ.get("LAMBERT_QUICK", "0") == "1":
         runs = _temporary_directory("lambert-quick-")
         return Parameters(quick=True, trains=True, preset="quick", seeds=[0], runs=runs)
@@ -87,7 +118,8 @@ def parameters(train_yourself: bool = False, needs: tuple[str, ...] = ()) -> Par
     if not any(SHIPPED.glob("*/*/seed*/log.csv")):
         raise FileNotFoundError(f"no shipped runs under {SHIPPED}; set TRAIN = True to train them yourself "
                                 "(hours on 2 cores), or LAMBERT_QUICK=1 for the quick form")
-    shipped = Parameters(quick=False, trains=False, preset="small", seeds=[0, 1, 2], runs=SHIPPED)
+    shipped = Parameters(quick=False, trains=False, preset="small", seeds=[0, 1, 2], runs=SHIPPED,
+                         also_reads=tuple(REPO / "results" / name for name in also_reads))
     shipped.require(*needs)
     return shipped
 

@@ -82,7 +82,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from lambert_tutorial.runs.directory import RunDir
     from lambert_tutorial.runs.evaluation import evaluate
 
-    result = evaluate(args.run, args.episodes, args.device)
+    result = evaluate(args.run, args.episodes, args.device, out=args.out, force=args.force)
     print(f"{'':>20}  return [95% interval]  counterfactual  gap (the reading) [95% interval]")
     for level in ("per_phrase", "per_task"):
         for name, stats in result[level].items():
@@ -97,7 +97,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print("masked, the mask head recovers it (accuracy; a reader blind to the named kind):",
               ", ".join(f"{where.replace('_', ' ')} {r['accuracy']:.2f} ({r['kind_blind']:.2f}) of {r['observations']}"
                         for where, r in word["mask_head"].items()))
-    print(f"wrote {RunDir(args.run).per_mission_file}")
+    print(f"wrote {args.out or RunDir(args.run).per_mission_file} ({result['episodes']:,} episodes)")
     return 0
 
 

@@ -80,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
                 cmd_evaluate)
     p.add_argument("--run", type=existing_dir, required=True, help="a run directory (holding checkpoint.pt or weights.pt)")
     p.add_argument("--episodes", type=positive_int, default=EVAL_EPISODES, help="episodes per mission kind")
+    p.add_argument("--out", type=Path, help="write the evaluation here instead of RUN/per_mission.json")
+    p.add_argument("--force", action="store_true",
+                   help="replace RUN/per_mission.json even where it holds more episodes or is a shipped result")
     add_common(p)
 
     p = command(commands, "visualize", "watch a run's agent play: a GIF of episodes, the mission as title, the "
