@@ -17,3 +17,12 @@ def test_compare_tabulates_each_runs_changes_and_its_true_and_counterfactual_ret
     assert first[2] == second[2] == "128"
     assert "/" in first[4] and first[5] == "-" and "(" in second[5]  # probe in both, evaluate in the second only
     assert "AMD" in second[7] or "Intel" in second[7] or "thr" in second[7]  # from history.json
+
+
+def test_compare_marks_the_baseline_once_and_another_seed_of_it_as_such(tmp_path, capsys):
+    base = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
+    assert main(base) == 0 and main(base + ["--seed", "1"]) == 0
+    capsys.readouterr()
+    assert main(["compare", "--runs", str(tmp_path)]) == 0
+    changes = [line.split(" | ")[1] for line in capsys.readouterr().out.splitlines()[2:]]
+    assert changes == ["(baseline)", "none (seed 1)"]

@@ -372,3 +372,28 @@ def test_every_other_bad_cli_value_gives_one_line_and_exit_2_with_nothing_writte
 def test_evaluate_of_a_directory_without_a_checkpoint_names_it(tmp_path, capsys):
     err = refused(["evaluate", "--run", str(tmp_path)], capsys)
     assert str(tmp_path) in err and list(tmp_path.iterdir()) == []
+
+
+def test_a_run_option_given_a_directory_that_is_not_a_run_names_what_it_expected_and_the_runs_below(tmp_path, capsys):
+    assert main(["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+
+    def refused_argument(args):
+        with pytest.raises(SystemExit) as exit_:
+            main(args)
+        err = capsys.readouterr().err
+        assert exit_.value.code == 2 and err.count("\n") == 1, err
+        return err
+
+    for command in (["summarize"], ["evaluate"], ["health"], ["visualize", "--gif", str(tmp_path / "a.gif")]):
+        err = refused_argument(command + ["--run", str(tmp_path)])
+        assert "is not a run directory (one holding config.json and log.csv" in err, err
+        assert f"runs below it: {tmp_path / 'scratch' / 'cnn-gru' / 'seed0'}" in err
+    (tmp_path / "empty").mkdir()
+    assert "no run below it either" in refused_argument(["summarize", "--run", str(tmp_path / "empty")])
+
+
+def test_train_says_what_it_trains_when_the_steps_are_not_whole_updates(tmp_path, capsys):
+    args = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
+    assert main(args + ["--steps", "100"]) == 0  # the quick preset's updates are 64 steps
+    assert "100 env steps are not a whole number of updates of 64: training 128 (2 updates)" in capsys.readouterr().out

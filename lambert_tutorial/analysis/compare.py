@@ -14,7 +14,7 @@ from lambert_tutorial.runs.directory import RunDir, config_differences, flatten_
 NOT_A_SETTING = {"total_steps", "device", "precision", "rollout.env_processes", "seed"}
 
 
-def run_row(run: RunDir, baseline: dict, last: int = 3) -> dict[str, str]:
+def run_row(run: RunDir, baseline: dict, last: int = 3, is_baseline: bool = False) -> dict[str, str]:
     """One line of `compare`: what the run changes, how far it got, its returns true and counterfactual."""
     config = to_dict(run.config())
     changes = [f"{k}={flatten_config(config)[k]}" for k in config_differences(baseline, config) if k not in NOT_A_SETTING]
@@ -30,7 +30,8 @@ def run_row(run: RunDir, baseline: dict, last: int = 3) -> dict[str, str]:
         evaluated = ", ".join(f"{label(t)}{v['mean']:.2f}/{v['counterfactual']:.2f} ({v['gap']:+.2f})"
                               for t, v in per_mission["per_task"].items())
     history = run.stretches()
-    return {"run": str(run.path), "changes": ", ".join(changes) or "(baseline)",
+    unchanged = "(baseline)" if is_baseline else f"none (seed {config['seed']})"
+    return {"run": str(run.path), "changes": ", ".join(changes) or unchanged,
             "steps": f"{int(rows[-1]['step']):,}" if rows else "0",
             "return": f"{mean_of('return_mean', rows[-last:]):.2f}" if rows else "-",
             "probe": probe, "evaluate": evaluated,
@@ -43,12 +44,13 @@ def compare_table(root: Path, baseline: Path | None = None, last: int = 3) -> li
     runs = run_dirs(root)
     if not runs:
         raise FileNotFoundError(f"no run directories (config.json + log.csv) under {root}")
-    reference = to_dict(RunDir(baseline or runs[0]).config())
+    reference_run = RunDir(baseline or runs[0])
+    reference = to_dict(reference_run.config())
     header = {"run": "run", "changes": "changes", "steps": "env steps", "return": f"return (last {last} updates)",
               "probe": "probe: true/counterfactual", "evaluate": "evaluate: true/counterfactual (gap)",
               "wall_h": "wall h", "cpu": "CPU (torch threads)"}
     lines = ["| " + " | ".join(header.values()) + " |", "|" + "---|" * len(header)]
     for run in runs:
-        row = run_row(run, reference, last)
+        row = run_row(run, reference, last, is_baseline=run.path.resolve() == reference_run.path.resolve())
         lines.append("| " + " | ".join(row[k] for k in header) + " |")
     return lines

@@ -45,6 +45,21 @@ def existing_dir(text: str) -> Path:
     return path
 
 
+def run_dir(text: str) -> Path:
+    """A run directory (config.json and log.csv); a directory that is not one names what it expected and the runs
+    found below it."""
+    from lambert_tutorial.runs.directory import RunDir, run_dirs
+
+    path = existing_dir(text)
+    if RunDir(path).is_run():
+        return path
+    below = [str(r.path) for r in run_dirs(path)]
+    found = (f"runs below it: {', '.join(below[:3])}" + (f" and {len(below) - 3} more" if len(below) > 3 else "")
+             if below else "no run below it either")
+    raise argparse.ArgumentTypeError(f"{text!r} is not a run directory (one holding {RunDir.CONFIG} and "
+                                     f"{RunDir.LOG}, such as DIR/<setting>/<model>/seed<S>); {found}")
+
+
 def writable_dir(text: str) -> Path:
     """An output directory that exists or can be created: its nearest existing ancestor must be a directory."""
     path = Path(text)

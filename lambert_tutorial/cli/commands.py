@@ -30,6 +30,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg.rollout.env_processes, cfg.precision = args.env_processes, args.precision
     for assignment in args.set:
         apply_override(cfg, assignment)
+    if cfg.total_steps % cfg.steps_per_update:  # PPO trains whole updates: say what it will do instead
+        updates = -(-cfg.total_steps // cfg.steps_per_update)
+        print(f"{cfg.total_steps:,} env steps are not a whole number of updates of {cfg.steps_per_update:,}: "
+              f"training {updates * cfg.steps_per_update:,} ({updates} updates)")
     run = train(cfg, args.out, command=args.command_line, tensorboard=args.tensorboard)
     print(f"run directory: {run}\nnext: lambert-tutorial evaluate --run {run} --episodes {EVAL_EPISODES}\n"
           f"      lambert-tutorial figures --runs {args.out} --out {Path(args.out) / 'figures'}")

@@ -11,7 +11,7 @@ from lambert_tutorial import __version__
 from lambert_tutorial.agents import MODEL_NAMES
 from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli.args import (Parser, add_common, command, env_id, existing_dir, gif_file,
-                                       non_negative_float, non_negative_int, positive_int, writable_dir)
+                                       non_negative_float, non_negative_int, positive_int, run_dir, writable_dir)
 from lambert_tutorial.cli.commands import (EVAL_EPISODES, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare,
                                            cmd_demo, cmd_evaluate, cmd_figures, cmd_health, cmd_reproduce,
                                            cmd_summarize, cmd_tables, cmd_train, cmd_tune,
@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(commands, "evaluate", "reward per verb phrase of a run, and under counterfactual missions "
                 "(RUN/per_mission.json)", "lambert-tutorial evaluate --run runs/multitask/lambert/seed0 --episodes 1000",
                 cmd_evaluate)
-    p.add_argument("--run", type=existing_dir, required=True, help="a run directory (holding checkpoint.pt or weights.pt)")
+    p.add_argument("--run", type=run_dir, required=True, help="a run directory (holding checkpoint.pt or weights.pt)")
     p.add_argument("--episodes", type=positive_int, default=EVAL_EPISODES, help="episodes per mission kind")
     p.add_argument("--out", type=Path, help="write the evaluation here instead of RUN/per_mission.json")
     p.add_argument("--force", action="store_true",
@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(commands, "visualize", "watch a run's agent play: a GIF of episodes, the mission as title, the "
                 "reward at the end", "lambert-tutorial visualize --run runs/multitask/lambert/seed0 --attention "
                 "--gif play.gif", cmd_visualize)
-    p.add_argument("--run", type=existing_dir, required=True, help="a run directory (with checkpoint.pt or weights.pt)")
+    p.add_argument("--run", type=run_dir, required=True, help="a run directory (with checkpoint.pt or weights.pt)")
     p.add_argument("--gif", type=gif_file, required=True, help="the animation to write")
     p.add_argument("--env", type=env_id, help="gymnasium id to play (default: the run's first task)")
     p.add_argument("--episodes", type=positive_int, default=3, help="episodes, one after another")
@@ -110,12 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(commands, "health", "is a run's network still responding to what it sees and is told: the health "
                 "measures of its log (health.py) on one rollout of its final model, and whether they read as a collapse",
                 "lambert-tutorial health --run results/first-sweep/multitask/lambert-noml/seed0", cmd_health)
-    p.add_argument("--run", nargs="+", type=existing_dir, required=True, help="run directories (checkpoint or weights)")
+    p.add_argument("--run", nargs="+", type=run_dir, required=True, help="run directories (checkpoint or weights)")
     add_common(p)
 
     p = command(commands, "summarize", "a run's smoothed return curve and when it first reaches a level",
                 "lambert-tutorial summarize --run runs/scratch/cnn-gru/seed0 --level 0.8", cmd_summarize)
-    p.add_argument("--run", type=existing_dir, required=True, help="a run directory (holding log.csv)")
+    p.add_argument("--run", type=run_dir, required=True, help="a run directory (holding log.csv)")
     p.add_argument("--level", type=float, default=0.8, help="return level to report")
     p.add_argument("--window", type=positive_int, default=5, help="updates averaged")
 
