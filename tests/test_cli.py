@@ -26,13 +26,23 @@ def read_log(run: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def test_demo_tokenizes_a_real_observation_and_runs_every_agent(capsys):
+def test_demo_shows_the_shipped_trained_lambert_beside_the_same_network_untrained(capsys):
     assert main(["demo", "--seed", "1"]) == 0
     out = capsys.readouterr().out
-    assert "mission: 'go to the" in out
-    assert "107 tokens, vocabulary of 40" in out
-    for name in ("lambert", "lambert-noml", "cnn-gru"):
-        assert f"{name}: " in out
+    assert "mission: 'go to the" in out and "107 tokens, vocabulary of 40" in out
+    trained, untrained = (line for line in out.splitlines() if line.startswith("  pi(.|o): "))
+    assert "lambert, trained (" in out and "the same network untrained:" in out
+    top = lambda line: float(line.split(", ")[0].split()[-1])  # the most likely action's probability
+    assert top(trained) > 0.5 and top(untrained) < 0.2  # training made it decide; untrained it is near-uniform
+    assert all(name in trained for name in ("left", "right", "forward", "pickup", "drop", "toggle", "done"))
+
+
+def test_demo_untrained_runs_every_agent(capsys, tmp_path):
+    for args in (["--untrained"], ["--run", str(tmp_path)]):  # asked, or no trained run at hand
+        assert main(["demo", "--seed", "1", *args]) == 0
+        out = capsys.readouterr().out
+        for name in ("lambert", "lambert-noml", "cnn-gru"):
+            assert f"{name}: " in out and "untrained" in out
 
 
 def subcommands() -> list[str]:

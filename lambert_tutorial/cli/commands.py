@@ -9,7 +9,7 @@ import torch
 
 from lambert_tutorial.agents import MODELS, count_parameters, make_agent
 from lambert_tutorial.config import ModelConfig, apply_override, preset_config
-from lambert_tutorial.envs import make_vector_env
+from lambert_tutorial.envs import ACTION_NAMES, make_vector_env
 from lambert_tutorial.runs.tensorboard_log import require_tensorboard
 from lambert_tutorial.runtime import resolve_device, seed_everything
 from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
@@ -194,8 +194,20 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+DEMO_RUN = Path(__file__).resolve().parents[2] / "results" / "small" / "multitask" / "lambert" / "seed0"
+
+
+def _policy_line(agent, tokens) -> str:
+    """pi(.|o) by action name, most likely first, and V(o)."""
+    out = agent(tokens)
+    probs = out.logits.softmax(-1)[0].tolist()
+    ranked = sorted(zip(ACTION_NAMES, probs), key=lambda a: -a[1])
+    return "pi(.|o): " + ", ".join(f"{name} {p:.2f}" for name, p in ranked) + f"; V(o) = {out.value[0]:.3f}"
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Tokenize one real observation and run the three (untrained) agents on it."""
+    """Tokenize one real observation; run a trained agent on it beside the same network untrained (or, with
+    --untrained or no trained run at hand, the three untrained agents)."""
     seed_everything(args.seed)
     envs = make_vector_env([args.env], 1)
     obs = envs.reset(seed=args.seed)
@@ -211,10 +223,22 @@ def cmd_demo(args: argparse.Namespace) -> int:
         for row in range(7):
             print("   " + " ".join(f"{c:>7}" for c in cells[row * 7:(row + 1) * 7]))
     print("  language part:", " ".join(tokenizer.describe(int(i)) for i in ids[tokenizer.language_start - 1:]))
+    from lambert_tutorial.runs.directory import RunDir
+
+    run = RunDir(args.run)
     with torch.no_grad():
+        if not args.untrained and run.is_run():
+            cfg, trained, _ = run.load_agent()
+            torch.manual_seed(cfg.seed)  # the same network as the run started from
+            untrained = make_agent(cfg.model, tokenizer).eval()
+            where = run.path.relative_to(Path.cwd()) if run.path.is_relative_to(Path.cwd()) else run.path
+            print(f"{cfg.model.name}, trained ({where}, {cfg.setting} on {', '.join(cfg.env_ids)}, "
+                  f"{cfg.total_steps:,} steps):\n  {_policy_line(trained, tokens)}")
+            print(f"the same network untrained:\n  {_policy_line(untrained, tokens)}")
+            return 0
+        if not args.untrained:
+            print(f"(no trained run at {run.path}: the three agents untrained)")
         for name in MODELS:
-            agent = make_agent(ModelConfig(name=name), tokenizer)
-            out = agent(tokens)
-            probs = " ".join(f"{p:.2f}" for p in out.logits.softmax(-1)[0].tolist())
-            print(f"{name:>13}: {count_parameters(agent):,} parameters, pi(.|o) = [{probs}], V(o) = {out.value[0]:.3f}")
+            agent = make_agent(ModelConfig(name=name), tokenizer).eval()
+            print(f"{name:>13}: {count_parameters(agent):,} parameters, untrained; {_policy_line(agent, tokens)}")
     return 0

@@ -12,7 +12,7 @@ from lambert_tutorial.agents import MODEL_NAMES
 from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli.args import (Parser, add_common, command, env_id, existing_dir, gif_file,
                                        non_negative_float, non_negative_int, positive_int, run_dir, writable_dir)
-from lambert_tutorial.cli.commands import (EVAL_EPISODES, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare,
+from lambert_tutorial.cli.commands import (DEMO_RUN, EVAL_EPISODES, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare,
                                            cmd_demo, cmd_evaluate, cmd_figures, cmd_health, cmd_reproduce,
                                            cmd_summarize, cmd_tables, cmd_train, cmd_tune,
                                            cmd_visualize)
@@ -162,10 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report-only", action="store_true",
                    help="train nothing: the table of the runs, the points' means and the choices")
 
-    p = command(commands, "demo", "tokenize a real MiniGrid observation and run the three agents on it (seconds)",
-                "lambert-tutorial demo --env MiniGrid-GoToDoor-5x5-v0", cmd_demo)
-    p.add_argument("--env", default=GOTO_OBJECT, choices=[GOTO_OBJECT, GOTO_DOOR, FETCH], help="gymnasium id")
-    p.add_argument("--seed", type=int, default=0, help="environment and weight seed")
+    p = command(commands, "demo", "tokenize a real MiniGrid observation and run a trained agent on it beside the "
+                "same network untrained (seconds)", "lambert-tutorial demo --env MiniGrid-Fetch-5x5-N2-v0", cmd_demo)
+    p.add_argument("--env", default=GOTO_DOOR, choices=[GOTO_OBJECT, GOTO_DOOR, FETCH], help="gymnasium id")
+    p.add_argument("--seed", type=int, default=0, help="environment seed (and the untrained agents' weights)")
+    p.add_argument("--run", type=Path, default=DEMO_RUN,
+                   help="the trained run to show (default: the shipped multitask lamBERT of seed 0)")
+    p.add_argument("--untrained", action="store_true", help="show the three agents untrained instead")
     return parser
 
 
