@@ -340,3 +340,26 @@ def test_one_seed_gives_lambert_and_wo_ml_the_same_network_and_first_rollout(tmp
     assert float(rows["lambert"]["episodes"]) > 0
     assert [rows["lambert"][c] for c in rollout] == [rows["lambert-noml"][c] for c in rollout]
     assert rows["lambert"]["loss_ppo"] != rows["lambert-noml"]["loss_ppo"]  # the update is where they part
+
+
+def test_piped_training_prints_a_plain_line_per_update_with_its_health(tmp_path, capsys):
+    assert main(["train", "--setting", "scratch", "--model", "lambert", "--preset", "quick", "--out", str(tmp_path)]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("scratch/lambert/seed0 update")]
+    assert len(lines) == 2 and "\r" not in "".join(lines)  # no bar frames: stderr is not a terminal here
+    assert lines[0].startswith("scratch/lambert/seed0 update 1/2 step 64 fps ") and " ent " in lines[0]
+    assert " kl " in lines[0] and lines[0].endswith("gap -") and not lines[1].endswith("gap -")  # probed at update 2
+
+
+def test_a_collapse_is_announced_once_when_it_happens(capsys):
+    from types import SimpleNamespace
+
+    from lambert_tutorial.runs.train import ProgressSink
+
+    cfg = quick()
+    sink = ProgressSink(SimpleNamespace(cfg=cfg, total_updates=3, step=0), enabled=False)
+    healthy = {"update": 1, "step": 64, "fps": 100.0, "return_mean": 0.1, "pi_spread": 0.3, "value_spread": 0.2}
+    flat = {**healthy, "pi_spread": 0.0, "value_spread": 0.0}
+    for row in (healthy, {**flat, "update": 2}, {**flat, "update": 3}):
+        sink.write(row)
+    warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "update 2: the network has collapsed" in warnings[0]

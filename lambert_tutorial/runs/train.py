@@ -18,7 +18,7 @@ from lambert_tutorial.agents import MODELS, make_agent, spec_of
 from lambert_tutorial.config import GRAD_CLIPS, TIME_LIMITS, VALUE_HEADS, ExperimentConfig, to_dict
 from lambert_tutorial.envs import Episode, env_missions, make_vector_env, task_name
 from lambert_tutorial.evaluate import reading_probe
-from lambert_tutorial.health import HEALTH_COLUMNS, representation_health
+from lambert_tutorial.health import HEALTH_COLUMNS, is_collapsed, representation_health
 from lambert_tutorial.masking import MASK_PARTS
 from lambert_tutorial.ppo import PPOUpdate
 from lambert_tutorial.rollout import RolloutCollector
@@ -260,18 +260,40 @@ class HistorySink:
 
 
 class ProgressSink:
-    """The tqdm bar: steps, fps and the mean return."""
+    """What a user watches while a run trains: steps, fps, the return and the signs of trouble (entropy, approx_kl,
+    the reading probe's latest gap), and a warning line when the network collapses. A tqdm bar on a terminal or in
+    a notebook; piped to a file, one plain line per update instead of the bar's redrawn frames."""
 
     def __init__(self, training: Training, enabled: bool):
         cfg = training.cfg
+        self.name = f"{cfg.setting}/{cfg.model.name}/seed{cfg.seed}"
+        in_notebook = any(c.__module__ == "tqdm.notebook" for c in tqdm.__mro__)  # tqdm.auto draws a widget there
+        self.plain = enabled and not in_notebook and not sys.stderr.isatty()
         self.bar = tqdm(total=training.total_updates * cfg.steps_per_update, initial=training.step, unit="step",
-                        disable=not enabled, desc=f"{cfg.setting}/{cfg.model.name}/seed{cfg.seed}",
-                        dynamic_ncols=True)
-        self.steps = cfg.steps_per_update
+                        disable=not enabled or self.plain, desc=self.name, dynamic_ncols=True)
+        self.steps, self.total_updates, self.gap = cfg.steps_per_update, training.total_updates, math.nan
+        self.collapsed = False
 
     def write(self, row: dict) -> None:
-        self.bar.update(self.steps)
-        self.bar.set_postfix(fps=f"{row['fps']:.0f}", ret=f"{row.get('return_mean', float('nan')):.2f}")
+        gaps = [row[k] - row[f"cf_return/{k.split('/', 1)[1]}"] for k in row
+                if k.startswith("eval_return/") and not math.isnan(row.get(k, math.nan))]
+        if gaps:
+            self.gap = min(gaps)  # the task it reads least
+        shown = {"fps": f"{row['fps']:.0f}", "ret": f"{row.get('return_mean', math.nan):.2f}",
+                 "ent": f"{row.get('entropy', math.nan):.2f}", "kl": f"{row.get('approx_kl', math.nan):.3f}",
+                 "gap": "-" if math.isnan(self.gap) else f"{self.gap:+.2f}"}
+        if self.plain:
+            print(f"{self.name} update {row['update']}/{self.total_updates} step {row['step']:,} "
+                  + " ".join(f"{k} {v}" for k, v in shown.items()), file=sys.stderr, flush=True)
+        else:
+            self.bar.update(self.steps)
+            self.bar.set_postfix(shown)
+        collapsed = "pi_spread" in row and is_collapsed(row)
+        if collapsed and not self.collapsed:  # once, when it happens
+            self.bar.write(f"warning: {self.name} update {row['update']}: the network has collapsed, the same pi and V "
+                           f"for every observation (pi_spread {row['pi_spread']:.1e}, value_spread "
+                           f"{row['value_spread']:.1e}; health.py)", file=sys.stderr)
+        self.collapsed = collapsed
 
     def close(self) -> None:
         self.bar.close()
