@@ -319,3 +319,21 @@ def test_a_level_verdict_names_the_smallest_difference_its_runs_could_have_detec
     assert row.verdict == LEVEL and row.detectable == pytest.approx(
         claims.detectable_difference(differences), rel=1e-9)
     assert row.verdict_text == f"level (no difference ≥ {row.detectable:.2f} detectable)" and 0.1 < row.detectable < 0.2
+
+
+def test_claims_prints_markdown_text_or_json_and_shows_its_progress(tmp_path, capsys):
+    from lambert_tutorial.cli.parser import main
+
+    for seed in range(3):
+        for model, level in (("lambert", 0.7), ("lambert-noml", 0.6 + 0.01 * seed), ("cnn-gru", 0.65)):
+            fake_run(tmp_path, "multitask", model, seed, [level] * 100)
+    assert main(["claims", "--runs", str(tmp_path), "--format", "json"]) == 0
+    out, err = capsys.readouterr()
+    rows = json.loads(out)["claims"]
+    assert [r["key"] for r in rows] == list(claims.CLAIM_KEYS) and "claims on" in err  # tqdm's bar on stderr
+    multitask = rows[1]
+    assert multitask["verdict"] == HOLDS and multitask["detectable"] is None and multitask["ours"].startswith("mean")
+    assert main(["claims", "--runs", str(tmp_path), "--format", "text"]) == 0
+    text = capsys.readouterr().out
+    assert "The mask loss helps (multitask): lamBERT above w/o ML\n  verdict: holds\n  ours: " in text
+    assert max(len(line) for line in text.splitlines()) <= 80  # wrapped to the (test's default 80-column) terminal

@@ -78,3 +78,23 @@ def test_the_wall_table_sums_each_seeds_stretches_and_names_the_processors_they_
         "| multitask (806,400 steps) | lamBERT (prop.) | 0 / 1 | 1.50 h / 2.00 h | 2 / 1 | AMD EPYC (2 cores), "
         "Intel Xeon (2 cores) | 1 |",
         "| scratch (403,200 steps) | CNN+GRU | 0 | 1.5 min | 1 | x86_64 (2 cores) | 1 |"]  # no processor: the machine
+
+
+def test_tables_prints_json_rows_by_column_and_aligned_text():
+    import contextlib
+    import io
+    import json
+    from pathlib import Path
+
+    from lambert_tutorial.cli.parser import main
+
+    shipped = Path(__file__).resolve().parents[1] / "results" / "small"
+    for fmt in ("json", "text"):
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            assert main(["tables", "--runs", str(shipped), "--format", fmt]) == 0
+        if fmt == "json":
+            tables = json.loads(out.getvalue())
+            assert tables["scratch"][0]["model"] == "lamBERT (prop.)" and tables["scratch"][0]["seed"] == "0"
+        else:
+            assert out.getvalue().startswith("multitask/lambert\nseed  Fetch") and "|" not in out.getvalue()

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
 from lambert_tutorial import windows
 from lambert_tutorial.agents import MODEL_NAMES, MODELS, make_agent
@@ -400,12 +401,13 @@ CLAIM_KEYS = ("mask-loss-scratch", "mask-loss-multitask", "mask-loss-transfer", 
               "transfer-sameness", "attention-type", "attention-color", "attention-word", "reading")
 
 
-def all_claims(root: Path) -> list[Claim]:
-    """Every claim judged against the runs under `root`, in the table's order, each with its key."""
+def all_claims(root: Path, progress: bool = False) -> list[Claim]:
+    """Every claim judged against the runs under `root`, in the table's order, each with its key; `progress`: a
+    tqdm bar over the rows (the attention rows play 1,000 observations)."""
     if not Path(root).is_dir():
         raise FileNotFoundError(f"runs directory {root} does not exist")
     found = []
-    for make in CLAIMS:
+    for make in tqdm(CLAIMS, desc=f"claims on {root}", unit="row", disable=not progress, leave=False):
         made = make(Path(root))
         found += made if isinstance(made, list) else [made]
     for key, claim in zip(CLAIM_KEYS, found, strict=True):

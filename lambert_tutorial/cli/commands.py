@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import shutil
+import textwrap
 from pathlib import Path
 
 import torch
@@ -73,7 +77,9 @@ def cmd_health(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
     print("| run | " + " | ".join(HEALTH_COLUMNS) + " | collapsed |")
     print("|---" * (len(HEALTH_COLUMNS) + 2) + "|")
-    for run in args.run:
+    from tqdm.auto import tqdm
+
+    for run in tqdm(args.run, desc="health", unit="run", leave=False):  # a rollout of each: seconds per run
         cfg, agent, tokenizer = RunDir(run).load_agent(device)
         with torch.no_grad():
             health = health_on_a_rollout(cfg, agent, tokenizer, device)
@@ -153,23 +159,63 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+FORMATS = ("markdown", "text", "json")
+
+
+def _wrapped(label: str, text: str, width: int) -> str:
+    return textwrap.fill(text, width, initial_indent=f"  {label}: ", subsequent_indent=" " * (len(label) + 4))
+
+
 def cmd_claims(args: argparse.Namespace) -> int:
     from lambert_tutorial.analysis.claims import all_claims, table_of, verdicts_beside
 
-    claims = all_claims(args.runs)
+    claims = all_claims(args.runs, progress=True)
+    before = all_claims(args.beside, progress=True) if args.beside is not None else None
+    if args.format == "json":
+        as_dict = lambda c: {"key": c.key, "claim": c.claim, "ours": c.ours, "verdict": c.verdict,
+                             "verdict_text": c.verdict_text, "rule": c.rule,
+                             "detectable": None if math.isnan(c.detectable) else c.detectable}
+        found = {"runs": str(args.runs), "claims": [as_dict(c) for c in claims]}
+        if before is not None:
+            found |= {"beside": str(args.beside), "beside_claims": [as_dict(c) for c in before]}
+        print(json.dumps(found, indent=1, ensure_ascii=False))
+        return 0
+    if args.format == "text":
+        width = shutil.get_terminal_size().columns
+        for c in claims:
+            was = {b.key: b.verdict_text for b in before or []}.get(c.key)
+            print(textwrap.fill(c.claim, width) + "\n" + _wrapped("verdict", c.verdict_text + (
+                f" (on {args.beside}: {was})" if was else ""), width) + "\n" + _wrapped("ours", c.ours, width) + "\n"
+                  + _wrapped("rule", c.rule, width) + "\n")
+        return 0
     print("\n".join(table_of(claims)))
-    if args.beside is not None:
+    if before is not None:
         names = (str(args.beside), str(args.runs))
-        print("\n" + "\n".join(verdicts_beside(claims, all_claims(args.beside), names)))
+        print("\n" + "\n".join(verdicts_beside(claims, before, names)))
     return 0
+
+
+def _cells(line: str) -> list[str]:
+    return [cell.strip() for cell in line.strip().strip("|").split("|")]
 
 
 def cmd_tables(args: argparse.Namespace) -> int:
     from lambert_tutorial.analysis.tables import result_tables
 
     tables = result_tables(args.runs)
+    if args.format == "json":  # each table as its header's columns, one dict per row
+        print(json.dumps({name: [dict(zip(_cells(lines[0]), _cells(row))) for row in lines[2:]]
+                          for name, lines in tables.items()}, indent=1, ensure_ascii=False))
+        return 0
     if not tables:
         print(f"{args.runs}: no finished, evaluated run of a sweep's settings yet")
+    if args.format == "text":
+        for name, lines in tables.items():
+            rows = [_cells(line) for i, line in enumerate(lines) if i != 1]  # no |---| line
+            widths = [max(len(r[k]) for r in rows if k < len(r)) for k in range(len(rows[0]))]
+            print(name + "\n" + "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
+                  + "\n")
+        return 0
     print("\n\n".join(f"<!-- table {name} -->\n" + "\n".join(lines) for name, lines in tables.items()))
     return 0
 

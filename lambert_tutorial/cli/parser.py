@@ -12,7 +12,7 @@ from lambert_tutorial.agents import MODEL_NAMES
 from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli.args import (Parser, add_common, command, env_id, existing_dir, gif_file,
                                        non_negative_float, non_negative_int, positive_int, run_dir, writable_dir)
-from lambert_tutorial.cli.commands import (DEMO_RUN, EVAL_EPISODES, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare,
+from lambert_tutorial.cli.commands import (DEMO_RUN, EVAL_EPISODES, FORMATS, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare,
                                            cmd_demo, cmd_evaluate, cmd_figures, cmd_health, cmd_reproduce,
                                            cmd_summarize, cmd_tables, cmd_train, cmd_tune,
                                            cmd_visualize)
@@ -125,18 +125,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baseline", type=existing_dir, help="the run the others are compared to; default: the first")
     p.add_argument("--last", type=positive_int, default=3, help="updates averaged for the return")
 
-    p = command(commands, "claims", "the paper's claims against the runs of a sweep: our numbers (means with 95% "
-                "bootstrap intervals over seeds) and a verdict by a stated rule", "lambert-tutorial claims --runs "
-                "results/small", cmd_claims)
+    p = command(commands, "claims", "the paper's claims against the runs of a sweep: our numbers (means with 95% t "
+                "intervals over seeds, paired where runs share a seed) and a verdict by a stated rule",
+                "lambert-tutorial claims --runs results/small --format text", cmd_claims)
     p.add_argument("--runs", type=existing_dir, required=True, help="a sweep's directory (OUT of reproduce)")
     p.add_argument("--beside", type=existing_dir, metavar="DIR", help="another sweep's directory: also print each "
                    "claim's verdict on DIR beside its verdict on --runs, and whether it changed (default: --runs alone)")
+    p.add_argument("--format", choices=FORMATS, default="markdown",
+                   help="markdown (as the README holds it), text (wrapped to the terminal) or json (for scripts)")
 
     p = command(commands, "tables", "the per-seed result tables of a sweep (markdown, each under its <!-- table NAME "
                 "--> line, as the README holds them): evaluate's figures, curve points and wall times of every "
                 "finished, evaluated run, and the runs' health from their logs",
                 "lambert-tutorial tables --runs results/small", cmd_tables)
     p.add_argument("--runs", type=existing_dir, required=True, help="a sweep's directory (OUT of reproduce)")
+    p.add_argument("--format", choices=FORMATS, default="markdown",
+                   help="markdown (as the README holds it), text (aligned columns) or json (for scripts)")
 
     p = command(commands, "bench", "throughput: update, inference, training, jobs; side by side with torch-ac",
                 "lambert-tutorial bench --preset small --updates 2 --repeats 5 --rounds 3", cmd_bench)
