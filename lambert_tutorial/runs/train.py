@@ -321,11 +321,15 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         require_tensorboard()
     device = resolve_device(cfg.device)
     generator = seed_everything(cfg.seed)
-    prepare(cfg, out, run)
+    resuming, _ = prepare(cfg, out, run)
+    total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)
+    shipped = None if resuming or not run.weights.exists() else load_checkpoint(run.weights)
+    if shipped is not None and shipped["update"] >= total_updates:  # finished as shipped: not even a lock written
+        print(f"{run.path}: complete ({shipped['update']} updates, {shipped['step']:,} steps); nothing to do")
+        return run.path
     with RunLock(run), subnormals_flushed() as flushed:  # flushed: faster, same learning (runtime.py)
         resuming, source = prepare(cfg, out, run)  # again: another train may have written here before we locked
         state = load_checkpoint(run.checkpoint) if resuming else None
-        total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)
         shipped = None if resuming or not run.weights.exists() else load_checkpoint(run.weights)
         if (state or shipped) is not None and (state or shipped)["update"] >= total_updates:
             done = state or shipped
