@@ -9,6 +9,7 @@ from collections import defaultdict
 
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
 from lambert_tutorial.agents import MODELS
 from lambert_tutorial.config import ExperimentConfig
@@ -31,7 +32,7 @@ def episode_plan(cfg: ExperimentConfig, episodes: int) -> tuple[int, int]:
 
 
 def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: int, device,
-                  counterfactual: bool = False) -> list[Episode]:
+                  counterfactual: bool = False, progress: bool = False) -> list[Episode]:
     """The first `ceil(episodes / n_envs)` episodes of each env, acting with the sampled policy as in training.
 
     The scenes depend only on the run's seed, so `counterfactual=True` plays the same scenes under missions that
@@ -42,10 +43,14 @@ def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: 
     collector = RolloutCollector(envs, tokenizer, agent, device)
     collector.reset(cfg.seed + EVAL_SEED_OFFSET)
     per_env: dict[int, list[Episode]] = defaultdict(list)
-    while min((len(per_env[i]) for i in range(n_envs)), default=0) < quota:
-        _, finished = collector.collect(32)
-        for e in finished:
-            per_env[e.env].append(e)
+    kind = "counterfactual" if counterfactual else "true mission"
+    with tqdm(total=n_envs * quota, desc=f"evaluate, {kind}", unit="episode", disable=not progress, leave=False) as bar:
+        while min((len(per_env[i]) for i in range(n_envs)), default=0) < quota:
+            _, finished = collector.collect(32)
+            for e in finished:
+                if len(per_env[e.env]) < quota:
+                    bar.update()
+                per_env[e.env].append(e)
     envs.close()
     return [e for i in range(n_envs) for e in per_env[i][:quota]]  # equal episodes per env: no short-episode bias
 

@@ -25,7 +25,9 @@ def test_fewer_episodes_than_the_evaluation_there_are_refused_unless_forced_or_w
     assert digest(copy.per_mission_file) == before
     other = tmp_path / "elsewhere" / "few.json"
     assert main(["evaluate", "--run", str(copy.path), "--episodes", "4", "--out", str(other)]) == 0
-    assert f"wrote {other} (4 episodes)" in capsys.readouterr().out and digest(copy.per_mission_file) == before
+    out, err = capsys.readouterr()
+    assert f"wrote {other} (4 episodes)" in out and digest(copy.per_mission_file) == before
+    assert "evaluate, true mission" in err and "evaluate, counterfactual" in err  # its progress, as train shows
     assert main(["evaluate", "--run", str(copy.path), "--episodes", "4", "--force"]) == 0
     assert copy.per_mission()["episodes"] == 4
 

@@ -92,7 +92,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from lambert_tutorial.runs.directory import RunDir
     from lambert_tutorial.runs.evaluation import evaluate
 
-    result = evaluate(args.run, args.episodes, args.device, out=args.out, force=args.force)
+    result = evaluate(args.run, args.episodes, args.device, out=args.out, force=args.force, progress=True)
     print(f"{'':>20}  return [95% interval]  counterfactual  gap (the reading) [95% interval]")
     for level in ("per_phrase", "per_task"):
         for name, stats in result[level].items():

@@ -38,10 +38,12 @@ def check_replace(target: Path, cfg, episodes: int, force: bool) -> None:
                        "or --out FILE to write it elsewhere")
 
 
-def evaluate(run: Path, episodes: int, device: str = "auto", out: Path | None = None, force: bool = False) -> dict:
+def evaluate(run: Path, episodes: int, device: str = "auto", out: Path | None = None, force: bool = False,
+             progress: bool = False) -> dict:
     """Play `episodes` episodes with the run's final model, and the same scenes under counterfactual missions; the
     color word's probes (grounding.py: the policy's change when it is swapped, and for a BERT what its mask head
     recovers of it) and the health measures; write to `out` (default RUN/per_mission.json) and return it.
+    `progress`: a tqdm bar over the episodes played.
 
     An existing RUN/per_mission.json of more episodes, or one shipped under results/, is replaced only with
     `force` (RunError before anything is played)."""
@@ -52,8 +54,8 @@ def evaluate(run: Path, episodes: int, device: str = "auto", out: Path | None = 
     check_replace(target, cfg, episodes, force)
     seed_everything(cfg.seed + EVAL_SEED_OFFSET)
     with torch.inference_mode(), subnormals_flushed():
-        true = play_episodes(cfg, agent, tokenizer, episodes, dev)
-        false = play_episodes(cfg, agent, tokenizer, episodes, dev, counterfactual=True)
+        true = play_episodes(cfg, agent, tokenizer, episodes, dev, progress=progress)
+        false = play_episodes(cfg, agent, tokenizer, episodes, dev, counterfactual=True, progress=progress)
     result = summarize(true, false, cfg.env_ids)
     result["color_word"] = color_word_sensitivity(agent, tokenizer, cfg.env_ids, cfg.grounding.sensitivity_observations)
     result["health"] = health_on_a_rollout(cfg, agent, tokenizer, dev)
