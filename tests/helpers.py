@@ -2,6 +2,7 @@
 
 import csv
 import shutil
+import socket
 from pathlib import Path
 
 import torch
@@ -11,6 +12,18 @@ from lambert_tutorial.cli.parser import main
 from lambert_tutorial.envs import scene_things
 
 RUN_FILES = {"config.json", "log.csv", "checkpoint.pt", "history.json", "train.lock"}  # the OS lock's file stays
+
+# Debian's chromium, driven by Playwright with no browser download; the flags keep it off this machine's network
+CHROMIUM = shutil.which("chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
 
 TRAIN = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", "{out}"]
 

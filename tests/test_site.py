@@ -60,3 +60,61 @@ def test_every_image_and_internal_link_of_every_page_is_there(site):
 def test_the_search_index_knows_the_mask_loss(site):
     index = (site / "searchindex.js").read_text()
     assert '"mask"' in index and '"lambert"' in index.lower()
+
+
+@pytest.fixture(scope="module")
+def served(site):
+    """The built site on 127.0.0.1, as a reader's browser gets it."""
+    import functools
+    import http.server
+    import threading
+
+    from helpers import free_port
+
+    class Quiet(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *args):  # no line per request in the test's output
+            pass
+
+    port = free_port()
+    handler = functools.partial(Quiet, directory=str(site))
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", port), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{port}/"
+    server.shutdown()
+
+
+def test_in_a_browser_every_page_loads_with_its_images_and_no_link_answers_404(site, served):
+    import importlib.util
+
+    from helpers import CHROMIUM, CHROMIUM_ARGS
+
+    if not CHROMIUM or not importlib.util.find_spec("playwright"):
+        pytest.skip("needs Debian's chromium (apt-get install chromium) and playwright")
+    from playwright.sync_api import sync_playwright
+
+    failed, blank = [], []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, timeout=60_000)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 900})
+            page.on("response", lambda r: failed.append(r.url) if r.url.startswith(served) and r.status >= 400 else None)
+            page.goto(served + "index.html")
+            page.wait_for_url(served + "site/index.html", timeout=30_000)  # the top of the site leads to the start
+            for html in sorted(pages(site)):
+                if html.relative_to(site).as_posix() in ("index.html", "genindex.html", "search.html"):
+                    continue
+                page.goto(served + html.relative_to(site).as_posix(), wait_until="load")
+                blank += [f"{html.name}: {src}" for src in page.eval_on_selector_all(
+                    "img", "imgs => imgs.filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)")]
+                links = page.eval_on_selector_all("a[href]", "as => as.map(a => a.href)")
+                for link in {u.split("#")[0] for u in links if u.startswith(served)}:
+                    if page.request.get(link).status >= 400:
+                        failed.append(link)
+            page.goto(served + "search.html?q=mask", wait_until="load")
+            page.wait_for_selector("#search-results li", timeout=30_000)
+            found = page.locator("#search-results li").count()
+        finally:
+            browser.close()
+    assert not failed, sorted(set(failed))[:20]
+    assert not blank, blank[:20]
+    assert found >= 3  # the mask loss is on several pages
