@@ -195,6 +195,14 @@ def cmd_claims(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from lambert_tutorial.analysis.robustness import failure_table, outcomes
+
+    groups = {str(root): outcomes(root, args.setting) for root in args.runs}
+    print("\n".join(failure_table(groups)))
+    return 0
+
+
 def _cells(line: str) -> list[str]:
     return [cell.strip() for cell in line.strip().strip("|").split("|")]
 

@@ -13,7 +13,7 @@ from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli.args import (Parser, add_common, command, env_id, existing_dir, gif_file,
                                        non_negative_float, non_negative_int, positive_int, run_dir, writable_dir)
 from lambert_tutorial.cli.commands import (DEMO_RUN, EVAL_EPISODES, FORMATS, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare,
-                                           cmd_demo, cmd_evaluate, cmd_figures, cmd_health, cmd_reproduce,
+                                           cmd_demo, cmd_evaluate, cmd_robustness, cmd_figures, cmd_health, cmd_reproduce,
                                            cmd_summarize, cmd_tables, cmd_train, cmd_tune,
                                            cmd_visualize)
 from lambert_tutorial.config import PRESETS, SETTINGS
@@ -141,6 +141,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=existing_dir, required=True, help="a sweep's directory (OUT of reproduce)")
     p.add_argument("--format", choices=FORMATS, default="markdown",
                    help="markdown (as the README holds it), text (aligned columns) or json (for scripts)")
+
+    p = command(commands, "robustness", "how often lamBERT and w/o ML fail (collapsed, or not reading a task at the "
+                "end; docs/robustness.md): per sweep directory and pooled, with Clopper-Pearson intervals and exact "
+                "tests", "lambert-tutorial robustness --runs results/robustness/lr0.001 --setting scratch",
+                cmd_robustness)
+    p.add_argument("--runs", nargs="+", type=existing_dir, required=True, help="sweep directories, one group each")
+    p.add_argument("--setting", choices=SETTINGS, default="scratch", help="the setting whose runs are counted")
 
     p = command(commands, "bench", "throughput: update, inference, training, jobs; side by side with torch-ac",
                 "lambert-tutorial bench --preset small --updates 2 --repeats 5 --rounds 3", cmd_bench)

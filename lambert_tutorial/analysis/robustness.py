@@ -1,0 +1,132 @@
+"""How often a run fails, by the rules docs/robustness.md fixed before its runs: collapsed (the same pi and V for
+every observation on any of its last 5 logged updates) or not reading (the reading probe's gap below 0.2 on a task,
+on average over its last two probes). Failure rates get Clopper-Pearson intervals; lamBERT against w/o ML is
+compared by the exact McNemar test where runs share a seed and by Fisher's exact test where they do not."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy import stats
+
+from lambert_tutorial.agents import MODELS
+from lambert_tutorial.analysis.curves import gap_curve, seed_dirs
+from lambert_tutorial.health import is_collapsed
+from lambert_tutorial.intervals import rate_interval
+from lambert_tutorial.runs.directory import RunDir
+
+READING_GAP = 0.2  # below it on a task, at the end, a run does not read that task
+LAST_HEALTH_ROWS = 5  # the rule `tune` uses: a collapse on any of the last 5 logged updates
+LAST_PROBES = 2
+PAIR = ("lambert", "lambert-noml")
+
+
+@dataclass(frozen=True)
+class Outcome:
+    run: Path
+    seed: int
+    collapsed: bool
+    gaps: dict[str, float]  # task -> the mean gap of its last probes
+    collapse_from: str  # "log": its last logged updates; "final network": a rollout of it (a log without health)
+
+    @property
+    def reads(self) -> bool:
+        return bool(self.gaps) and all(g >= READING_GAP for g in self.gaps.values())
+
+    @property
+    def failed(self) -> bool:
+        return self.collapsed or not self.reads
+
+
+def final_network_collapsed(run: RunDir) -> bool:
+    """For a run logged before the health columns: the health measures on one rollout of its final network."""
+    from lambert_tutorial.evaluate import health_on_a_rollout
+
+    cfg, agent, tokenizer = run.load_agent()
+    with torch.no_grad():
+        return bool(health_on_a_rollout(cfg, agent, tokenizer, torch.device("cpu"))["collapsed"])
+
+
+def outcome(run: RunDir) -> Outcome:
+    """Whether one finished run collapsed, and its gap on each task at the end."""
+    rows = [r for r in run.log_numbers() if not math.isnan(r.get("pi_spread", math.nan))]
+    if rows:
+        collapsed, source = any(is_collapsed(r) for r in rows[-LAST_HEALTH_ROWS:]), "log"
+    else:
+        collapsed, source = final_network_collapsed(run), "final network"
+    tasks = [c.split("/", 1)[1] for c in run.log_rows()[0] if c.startswith("eval_return/")]
+    gaps = {}
+    for task in tasks:
+        _, gap = gap_curve(run.path, task)
+        if len(gap):
+            gaps[task] = float(np.mean(gap[-LAST_PROBES:]))
+    return Outcome(run.path, run.seed, collapsed, gaps, source)
+
+
+def outcomes(root: Path, setting: str) -> dict[str, list[Outcome]]:
+    """model -> the outcome of each finished run of lamBERT and w/o ML in `root`/`setting`."""
+    return {model: [outcome(d) for d in dirs if d.curve_is_complete()]
+            for model, dirs in seed_dirs(root, setting).items() if model in PAIR}
+
+
+def mcnemar(first: list[Outcome], second: list[Outcome]) -> tuple[int, int, float]:
+    """(pairs where only the first failed, where only the second did, the exact two-sided McNemar p) over the
+    seeds both have."""
+    a, b = ({o.seed: o.failed for o in runs} for runs in (first, second))
+    shared = sorted(set(a) & set(b))
+    only_first = sum(a[s] and not b[s] for s in shared)
+    only_second = sum(b[s] and not a[s] for s in shared)
+    discordant = only_first + only_second
+    p = stats.binomtest(only_first, discordant, 0.5).pvalue if discordant else 1.0
+    return only_first, only_second, float(p)
+
+
+def fisher(first: list[Outcome], second: list[Outcome]) -> float:
+    """Fisher's exact two-sided p of the two failure counts, for runs that are not all paired."""
+    k1, k2 = sum(o.failed for o in first), sum(o.failed for o in second)
+    return float(stats.fisher_exact([[k1, len(first) - k1], [k2, len(second) - k2]])[1])
+
+
+def rate(runs: list[Outcome]) -> str:
+    k, n = sum(o.failed for o in runs), len(runs)
+    low, high = rate_interval(k / n, n) if n else (math.nan, math.nan)
+    return f"{k} of {n} [{low:.2f}, {high:.2f}]"
+
+
+def failure_table(groups: dict[str, dict[str, list[Outcome]]]) -> list[str]:
+    """Markdown: per group (a sweep directory) and model, the runs that collapsed, that do not read, and the
+    failure rate with its 95% Clopper-Pearson interval; per group the paired McNemar test; then all groups pooled,
+    by McNemar over every pair where every run has its pair, else by Fisher's exact test."""
+    lines = ["| runs | model | runs | collapsed | not reading | failed, 95% interval | lamBERT against w/o ML |",
+             "|---|---|---|---|---|---|---|"]
+    pooled: dict[str, list[Outcome]] = {m: [] for m in PAIR}
+    for name, found in groups.items():
+        for model in PAIR:
+            runs = found.get(model, [])
+            pooled[model] += runs
+            test = ""
+            if model == PAIR[1] and all(found.get(m) for m in PAIR):
+                only_lambert, only_noml, p = mcnemar(found[PAIR[0]], found[PAIR[1]])
+                test = f"paired by seed: only lamBERT failed {only_lambert}, only w/o ML {only_noml}; McNemar p = {p:.2g}"
+            lines.append(f"| {name} | {MODELS[model].label} | {len(runs)} | {sum(o.collapsed for o in runs)} | "
+                         f"{sum(not o.reads for o in runs)} | {rate(runs) if runs else '—'} | {test} |")
+    if len(groups) > 1 and all(pooled.values()):
+        paired = all({o.seed for o in found.get(PAIR[0], [])} == {o.seed for o in found.get(PAIR[1], [])}
+                     for found in groups.values())
+        if paired:  # every run has its pair: the discordant pairs of every group together
+            tests = [mcnemar(found[PAIR[0]], found[PAIR[1]]) for found in groups.values()]
+            only_lambert, only_noml = sum(t[0] for t in tests), sum(t[1] for t in tests)
+            p = stats.binomtest(only_lambert, only_lambert + only_noml, 0.5).pvalue if only_lambert + only_noml else 1.0
+            pooled_test = f"paired: only lamBERT failed {only_lambert}, only w/o ML {only_noml}; McNemar p = {p:.2g}"
+        else:
+            pooled_test = f"not all paired: Fisher p = {fisher(*(pooled[m] for m in PAIR)):.2g}"
+        for model in PAIR:
+            runs = pooled[model]
+            test = pooled_test if model == PAIR[1] else ""
+            lines.append(f"| all of them | {MODELS[model].label} | {len(runs)} | {sum(o.collapsed for o in runs)} | "
+                         f"{sum(not o.reads for o in runs)} | {rate(runs)} | {test} |")
+    return lines

@@ -1,0 +1,55 @@
+"""analysis/robustness.py: a run fails when it collapsed on one of its last 5 logged updates or does not read a
+task at the end; the counts, their intervals and the exact paired and unpaired tests."""
+
+import csv
+
+import pytest
+
+from lambert_tutorial.analysis import robustness
+from lambert_tutorial.config import preset_config, to_dict
+from lambert_tutorial.runs.directory import RunDir
+
+TASK = "GoToObject-6x6-N2"
+
+
+def fake_run(root, model, seed, gap=0.5, collapse_at=None, updates=10):
+    """A finished scratch run: health every update (collapsed from `collapse_at` on), a probe every 2 updates."""
+    cfg = preset_config("small", "scratch", model, seed)
+    cfg.total_steps = 2016 * updates
+    run = RunDir.of(root, "scratch", model, seed)
+    run.path.mkdir(parents=True)
+    run.write_config(to_dict(cfg))
+    with open(run.log_file, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["update", "step", "return_mean", "pi_spread", "value_spread", f"eval_return/{TASK}",
+                         f"cf_return/{TASK}"])
+        for u in range(1, updates + 1):
+            spread = 0.0 if collapse_at is not None and u >= collapse_at else 0.3
+            probe = [0.1 + gap, 0.1] if u % 2 == 0 else ["", ""]
+            writer.writerow([u, 2016 * u, 0.5, spread, spread, *probe])
+    return run
+
+
+def test_a_run_fails_when_it_collapsed_late_or_does_not_read(tmp_path):
+    cases = {0: dict(), 1: dict(gap=0.1), 2: dict(collapse_at=7), 3: dict(collapse_at=2, updates=10)}
+    for seed, kwargs in cases.items():
+        fake_run(tmp_path, "lambert", seed, **kwargs)
+    found = {o.seed: o for o in robustness.outcomes(tmp_path, "scratch")["lambert"]}
+    assert not found[0].failed and found[0].gaps == {TASK: pytest.approx(0.5)}
+    assert found[1].failed and not found[1].reads and not found[1].collapsed
+    assert found[2].collapsed and found[2].failed and found[2].collapse_from == "log"
+    assert found[3].collapsed  # still collapsed over its last 5 updates
+
+
+def test_paired_and_pooled_tests_count_the_discordant_pairs(tmp_path):
+    for lr, noml_fails in (("a", (0, 1, 2, 3)), ("b", (0, 1, 2))):
+        for seed in range(6):
+            fake_run(tmp_path / lr, "lambert", seed)
+            fake_run(tmp_path / lr, "lambert-noml", seed, gap=0.0 if seed in noml_fails else 0.5)
+    groups = {lr: robustness.outcomes(tmp_path / lr, "scratch") for lr in ("a", "b")}
+    assert robustness.mcnemar(groups["a"]["lambert"], groups["a"]["lambert-noml"]) == (0, 4, pytest.approx(0.125))
+    table = robustness.failure_table(groups)
+    assert "| a | lamBERT (w/o ML) | 6 | 0 | 4 | 4 of 6 [0.22, 0.96] |" in table[3]
+    assert "only lamBERT failed 0, only w/o ML 7; McNemar p = 0.016" in table[-1]  # 2 x 0.5^7
+    del groups["b"]["lambert"][0]  # one run without its pair: the pooled test is Fisher's
+    assert "not all paired: Fisher p = " in robustness.failure_table(groups)[-1]
