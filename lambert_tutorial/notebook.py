@@ -35,22 +35,33 @@ OWN_RUNS = REPO / "runs" / "small"  # where TRAIN = True trains (resumes) the sm
 NOT_READ = (RunDir.CHECKPOINT, RunDir.LOCK, RunDir.HOLDER)
 
 
-def _read_by_notebooks(path: Path) -> bool:
-    """A file of results/ that a notebook may read: not a training run's scratch, and not in a run still training
-    (its log grows every update; a notebook reads a run once it has finished)."""
-    if path.name in NOT_READ or path.name.startswith("."):
-        return False
-    run = next((d for d in path.parents if (d / RunDir.CONFIG).exists() and (d / RunDir.LOG).exists()), None)
-    return run is None or RunDir(run).curve_is_complete()
+def _logged_to_its_end(run: RunDir) -> bool:
+    """A run whose log reached its budget (read from log.csv and config.json alone, not its checkpoint)."""
+    rows = run.log_rows()
+    return bool(rows) and int(float(rows[-1]["step"])) >= run.config().total_steps
 
 
 def results_fingerprint(directories: Sequence[Path]) -> str:
     """A short hash of every file under `directories` that a notebook may read (paths and contents): a notebook
     prints it beside its outputs, and tests/test_notebooks_current.py recomputes it, so that outputs computed from
-    other runs than the shipped ones fail the suite."""
+    other runs than the shipped ones fail the suite. Left out: what a training run writes and no notebook reads
+    (its checkpoint, lock, temporary files), and every file of a run still training (its log grows every update;
+    a notebook reads a run once it has finished)."""
+    finished: dict[Path, bool] = {}
+
+    def read(path: Path) -> bool:
+        if path.name in NOT_READ or path.name.startswith("."):
+            return False
+        run = next((d for d in path.parents if (d / RunDir.CONFIG).exists() and (d / RunDir.LOG).exists()), None)
+        if run is None:
+            return True
+        if run not in finished:
+            finished[run] = _logged_to_its_end(RunDir(run))
+        return finished[run]
+
     digest = hashlib.sha256()
     for directory in directories:
-        for path in sorted(p for p in Path(directory).rglob("*") if p.is_file() and _read_by_notebooks(p)):
+        for path in sorted(p for p in Path(directory).rglob("*") if p.is_file() and read(p)):
             digest.update(path.relative_to(REPO).as_posix().encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
     return digest.hexdigest()[:16]
 
