@@ -161,7 +161,7 @@ def test_reproduce_evaluate_and_figures_on_the_quick_preset(tmp_path, capsys):
     for name in ("reward_curves.png", "reward_per_mission.png", "attention_gotodoor.png", "attention_fetch.png"):
         assert (tmp_path / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     run = tmp_path / "scratch" / "cnn-gru" / "seed0"
-    assert main(["evaluate", "--run", str(run), "--episodes", "4"]) == 0
+    assert main(["evaluate", "--run", str(run), "--episodes", "4", "--force"]) == 0  # fewer than reproduce's 8
     assert "'go to the'" in capsys.readouterr().out
     assert json.loads((run / "per_mission.json").read_text())["per_task"].keys() == {"GoToObject-6x6-N2"}
     partial = tmp_path / "partial"  # the scratch runs alone, one of them still training: no attention figures
@@ -362,9 +362,11 @@ def test_an_out_that_cannot_be_written_gives_one_line_and_exit_2_with_nothing_cr
     (["reproduce", "--preset", "huge", "--out", "{out}"], "argument --preset: invalid choice: 'huge'"),
     (["reproduce", "--seeds", "x", "--out", "{out}"], "argument --seeds: invalid int value: 'x'"),
     (["reproduce", "--models", "bert", "--out", "{out}"], "argument --models: invalid choice: 'bert'"),
-    (["reproduce", "--episodes", "0", "--out", "{out}"], "argument --episodes: must be a positive integer, got 0"),
-    (["evaluate", "--run", "{tmp}", "--episodes", "-1"], "argument --episodes: must be a positive integer, got -1"),
-    (["evaluate", "--run", "{tmp}", "--device", "gpu"], "argument --device: invalid choice: 'gpu'"),
+    (["reproduce", "--episodes", "-1", "--out", "{out}"], "argument --episodes: must be 0 or more, got -1"),
+    (["reproduce", "--settings", "pretrain", "--out", "{out}"], "argument --settings: invalid choice: 'pretrain'"),
+    (["evaluate", "--episodes", "-1", "--run", "{tmp}"], "argument --episodes: must be a positive integer, got -1"),
+    (["evaluate", "--device", "gpu", "--run", "{tmp}"], "argument --device: invalid choice: 'gpu'"),
+    (["evaluate", "--run", "{tmp}"], "is not a run directory"),
     (["evaluate"], "the following arguments are required: --run"),
     (["figures", "--runs", "{tmp}"], "the following arguments are required: --out"),
     (["demo", "--seed", "x"], "argument --seed: invalid int value: 'x'"),
@@ -379,9 +381,16 @@ def test_every_other_bad_cli_value_gives_one_line_and_exit_2_with_nothing_writte
     assert list(tmp_path.iterdir()) == []
 
 
-def test_evaluate_of_a_directory_without_a_checkpoint_names_it(tmp_path, capsys):
+def test_evaluate_of_a_run_without_a_checkpoint_names_it(tmp_path, capsys):
+    from lambert_tutorial.config import to_dict
+    from lambert_tutorial.runs.directory import RunDir
+
+    run = RunDir(tmp_path)  # a config and a log, no network
+    run.write_config(to_dict(quick()))
+    run.log_file.write_text("update,step,return_mean\n")
+    before = sorted(tmp_path.iterdir())
     err = refused(["evaluate", "--run", str(tmp_path)], capsys)
-    assert str(tmp_path) in err and list(tmp_path.iterdir()) == []
+    assert str(tmp_path) in err and sorted(tmp_path.iterdir()) == before
 
 
 def test_a_run_option_given_a_directory_that_is_not_a_run_names_what_it_expected_and_the_runs_below(tmp_path, capsys):
