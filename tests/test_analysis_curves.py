@@ -11,8 +11,12 @@ from lambert_tutorial.runs.log import RunLog
 
 
 def fake_run(root, returns, setting="scratch", model="cnn-gru", seed=0):
+    """A run directory as train leaves it: its config (the quick preset's) and a log of `returns`."""
+    from lambert_tutorial.config import quick, to_dict
+
     run = root / setting / model / f"seed{seed}"
     log = RunLog(run / "log.csv", ["update", "step", "return_mean"])
+    RunDir(run).write_config(to_dict(quick(setting, model, seed)))
     for i, r in enumerate(returns, start=1):
         log.append({"update": i, "step": 100 * i, **({} if r is None else {"return_mean": r})})
     return run

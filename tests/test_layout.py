@@ -7,7 +7,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "lambert_tutorial"
 CORE = {"envs", "tokenizer", "masking", "bert", "agents", "config", "runtime", "rollout", "ppo", "health", "evaluate",
-        "grounding", "intervals"}
+        "grounding", "intervals", "windows"}
 LAYERS = [  # a module may import its own layer and the ones before it
     CORE,
     {"runs"},  # the run directory, training one run, sweeps, tuning
