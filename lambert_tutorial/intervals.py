@@ -71,6 +71,18 @@ def detectable_difference(a, b=None, paired: bool = False, power: float = POWER)
     return float(optimize.brentq(shortfall, 0.0, (critical + 10) * se))
 
 
+def sign_flip_p(differences) -> float:
+    """The exact two-sided sign-flip (paired permutation) test of mean 0: the share of the 2^n sign assignments of
+    the paired differences whose mean is at least as far from 0 as the observed one. Assumes only that a
+    difference is as likely to have either sign under the null; the decisive experiment's check on its paired t."""
+    d = np.asarray(differences, dtype=float)
+    if len(d) > 20:
+        raise ValueError(f"{len(d)} differences: 2^{len(d)} assignments is too many for the exact test")
+    signs = 1 - 2 * ((np.arange(2 ** len(d))[:, None] >> np.arange(len(d))) & 1)  # every assignment of +-1
+    means = np.abs(signs @ d) / len(d)
+    return float(np.mean(means >= abs(d.mean()) - 1e-12))
+
+
 def interval(*samples, statistic=None) -> tuple[float, float]:
     """The 95% percentile-bootstrap interval of `statistic` (default: the mean of one sample; the difference of
     means of two independent samples), for samples of hundreds of episodes; the statistic itself, twice, where a

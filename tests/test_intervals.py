@@ -91,3 +91,16 @@ def test_a_seed_interval_without_spread_is_its_estimate_twice_and_detects_nothin
     assert np.isnan(detectable_difference([0.4])) and np.isnan(detectable_difference([0.5] * 3, [0.5] * 3))
     with pytest.raises(ValueError, match="differ in length"):
         seed_interval([1, 2, 3], [1, 2], paired=True)
+
+
+def test_the_sign_flip_test_counts_every_assignment_of_signs():
+    from lambert_tutorial.intervals import sign_flip_p
+
+    assert sign_flip_p([0.1] * 8) == pytest.approx(2 / 256)  # all one way: only it and its mirror are as far
+    assert sign_flip_p([0.1, -0.1, 0.2, -0.2]) == 1.0  # a mean of 0: every assignment is as far
+    assert sign_flip_p([0.3, 0.1, 0.2]) == pytest.approx(2 / 8)
+    rng = np.random.default_rng(3)
+    rejected = np.mean([sign_flip_p(rng.normal(0, 1, 8)) <= 0.05 for _ in range(400)])
+    assert rejected <= 0.05 + 3 * np.sqrt(0.05 * 0.95 / 400)  # it keeps its 5% under the null
+    with pytest.raises(ValueError, match="too many"):
+        sign_flip_p(np.ones(21))
