@@ -80,9 +80,13 @@ def mcnemar(first: list[Outcome], second: list[Outcome]) -> tuple[int, int, floa
     shared = sorted(set(a) & set(b))
     only_first = sum(a[s] and not b[s] for s in shared)
     only_second = sum(b[s] and not a[s] for s in shared)
+    return only_first, only_second, mcnemar_p(only_first, only_second)
+
+
+def mcnemar_p(only_first: int, only_second: int) -> float:
+    """The exact two-sided McNemar p: a binomial test of the discordant pairs against one half."""
     discordant = only_first + only_second
-    p = stats.binomtest(only_first, discordant, 0.5).pvalue if discordant else 1.0
-    return only_first, only_second, float(p)
+    return float(stats.binomtest(only_first, discordant, 0.5).pvalue) if discordant else 1.0
 
 
 def fisher(first: list[Outcome], second: list[Outcome]) -> float:
@@ -95,6 +99,11 @@ def rate(runs: list[Outcome]) -> str:
     k, n = sum(o.failed for o in runs), len(runs)
     low, high = rate_interval(k / n, n) if n else (math.nan, math.nan)
     return f"{k} of {n} [{low:.2f}, {high:.2f}]"
+
+
+def _row(name: str, model: str, runs: list[Outcome], test: str) -> str:
+    return (f"| {name} | {MODELS[model].label} | {len(runs)} | {sum(o.collapsed for o in runs)} | "
+            f"{sum(not o.reads for o in runs)} | {rate(runs) if runs else '—'} | {test} |")
 
 
 def failure_table(groups: dict[str, dict[str, list[Outcome]]]) -> list[str]:
@@ -112,21 +121,17 @@ def failure_table(groups: dict[str, dict[str, list[Outcome]]]) -> list[str]:
             if model == PAIR[1] and all(found.get(m) for m in PAIR):
                 only_lambert, only_noml, p = mcnemar(found[PAIR[0]], found[PAIR[1]])
                 test = f"paired by seed: only lamBERT failed {only_lambert}, only w/o ML {only_noml}; McNemar p = {p:.2g}"
-            lines.append(f"| {name} | {MODELS[model].label} | {len(runs)} | {sum(o.collapsed for o in runs)} | "
-                         f"{sum(not o.reads for o in runs)} | {rate(runs) if runs else '—'} | {test} |")
+            lines.append(_row(name, model, runs, test))
     if len(groups) > 1 and all(pooled.values()):
         paired = all({o.seed for o in found.get(PAIR[0], [])} == {o.seed for o in found.get(PAIR[1], [])}
                      for found in groups.values())
         if paired:  # every run has its pair: the discordant pairs of every group together
             tests = [mcnemar(found[PAIR[0]], found[PAIR[1]]) for found in groups.values()]
             only_lambert, only_noml = sum(t[0] for t in tests), sum(t[1] for t in tests)
-            p = stats.binomtest(only_lambert, only_lambert + only_noml, 0.5).pvalue if only_lambert + only_noml else 1.0
+            p = mcnemar_p(only_lambert, only_noml)
             pooled_test = f"paired: only lamBERT failed {only_lambert}, only w/o ML {only_noml}; McNemar p = {p:.2g}"
         else:
             pooled_test = f"not all paired: Fisher p = {fisher(*(pooled[m] for m in PAIR)):.2g}"
         for model in PAIR:
-            runs = pooled[model]
-            test = pooled_test if model == PAIR[1] else ""
-            lines.append(f"| all of them | {MODELS[model].label} | {len(runs)} | {sum(o.collapsed for o in runs)} | "
-                         f"{sum(not o.reads for o in runs)} | {rate(runs)} | {test} |")
+            lines.append(_row("all of them", model, pooled[model], pooled_test if model == PAIR[1] else ""))
     return lines
