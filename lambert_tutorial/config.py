@@ -194,7 +194,7 @@ def tuned_ppo(model: str) -> PPOConfig:
 
 
 def small(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> ExperimentConfig:
-    """A reduced reproduction of every figure that a 2-core CPU finishes (see the README for its duration)."""
+    """A reduced reproduction of every figure that a 2-core CPU finishes (docs/design.md, *Presets*, has its duration)."""
     return _experiment(setting, model, seed, "small", total_steps=SMALL_STEPS[setting], ppo=tuned_ppo(model))
 
 
@@ -237,7 +237,7 @@ def starter(setting: str = "scratch", model: str = "cnn-gru", seed: int = 0) -> 
 
 
 PRESETS = {"quick": quick, "small": small, "paper": paper, "decisive": decisive, "starter": starter}
-# Steps per run of the small preset, sized from measured CPU throughput (README "Presets"): lamBERT (B = 144) trains
+# Steps per run of the small preset, sized from measured CPU throughput (docs/design.md, *Presets*): lamBERT (B = 144) trains
 # at ~105 env steps/s in each of two one-thread jobs on 2 cores (AMD EPYC), so 175 updates per model and seed take
 # ~3.7 h and the whole `reproduce --preset small --jobs 2` (3 settings x 3 models x 3 seeds) about 12 hours.
 SMALL_STEPS = {"scratch": 403_200, "multitask": 806_400, "transfer": 201_600}  # multitask: the paper's 600-800k

@@ -90,7 +90,7 @@ class Parameters:
 
     @property
     def where(self) -> Path:
-        """The runs' directory as the README names it: relative to the repository when inside it."""
+        """The runs' directory as the docs name it: relative to the repository when inside it."""
         return self.runs.relative_to(REPO) if self.runs.is_relative_to(REPO) else self.runs
 
     def require(self, *settings: str, models=MODEL_NAMES) -> None:

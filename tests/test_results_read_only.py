@@ -1,4 +1,4 @@
-"""Nothing a user runs changes a shipped result: every subcommand the README names that reads runs, pointed at a
+"""Nothing a user runs changes a shipped result: every subcommand docs/usage.md names that reads runs, pointed at a
 copy of results/small, leaves each of its files as it was (outputs go elsewhere, a replacement is refused)."""
 
 import hashlib

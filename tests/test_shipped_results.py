@@ -62,9 +62,9 @@ def claims_of(runs: Path) -> list[str]:
     return claims_table(runs)
 
 
-def test_the_readmes_claims_table_is_what_claims_prints_for_the_shipped_runs():
-    readme = (REPO / "README.md").read_text()
-    shown = readme.split("<!-- claims table -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
+def test_the_results_pages_claims_table_is_what_claims_prints_for_the_shipped_runs():
+    page = (REPO / "docs" / "results.md").read_text()
+    shown = page.split("<!-- claims table -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
     assert shown == claims_of(SHIPPED)
 
 
@@ -143,13 +143,13 @@ def test_every_shipped_run_trained_with_todays_preset_logged_its_health_and_did_
         assert low <= figures["mean"] <= high and gap_low <= figures["gap"] <= gap_high
 
 
-def test_the_readmes_result_tables_are_what_tables_prints_for_the_shipped_runs():
+def test_the_results_pages_tables_are_what_tables_prints_for_the_shipped_runs():
     from lambert_tutorial.analysis.tables import result_tables
 
-    readme = (REPO / "README.md").read_text()
+    page = (REPO / "docs" / "results.md").read_text()
     tables = result_tables(SHIPPED)
     assert list(tables) == ["multitask/lambert", "multitask/lambert-noml", "multitask/cnn-gru", "scratch", "transfer",
                             "health", "wall"]
-    assert readme.count("<!-- table ") == len(tables)
+    assert page.count("<!-- table ") == len(tables)
     for name, lines in tables.items():
-        assert readme.split(f"<!-- table {name} -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == lines, name
+        assert page.split(f"<!-- table {name} -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == lines, name

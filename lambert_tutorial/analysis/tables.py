@@ -1,6 +1,6 @@
-"""The README's per-seed result tables, made from a sweep's run files (`lambert-tutorial tables --runs DIR`), so
+"""The per-seed result tables of docs/results.md, made from a sweep's run files (`lambert-tutorial tables --runs DIR`), so
 that no figure in them is copied by hand: `evaluate`'s figures from per_mission.json, curve points and the runs'
-health from log.csv, wall times from history.json. Each table is named; the README holds each under a
+health from log.csv, wall times from history.json. Each table is named; docs/results.md holds each under a
 `<!-- table NAME -->` line."""
 
 from __future__ import annotations

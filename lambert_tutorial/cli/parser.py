@@ -132,15 +132,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--beside", type=existing_dir, metavar="DIR", help="another sweep's directory: also print each "
                    "claim's verdict on DIR beside its verdict on --runs, and whether it changed (default: --runs alone)")
     p.add_argument("--format", choices=FORMATS, default="markdown",
-                   help="markdown (as the README holds it), text (wrapped to the terminal) or json (for scripts)")
+                   help="markdown (as docs/results.md holds it), text (wrapped to the terminal) or json (for scripts)")
 
     p = command(commands, "tables", "the per-seed result tables of a sweep (markdown, each under its <!-- table NAME "
-                "--> line, as the README holds them): evaluate's figures, curve points and wall times of every "
+                "--> line, as docs/results.md holds them): evaluate's figures, curve points and wall times of every "
                 "finished, evaluated run, and the runs' health from their logs",
                 "lambert-tutorial tables --runs results/small", cmd_tables)
     p.add_argument("--runs", type=existing_dir, required=True, help="a sweep's directory (OUT of reproduce)")
     p.add_argument("--format", choices=FORMATS, default="markdown",
-                   help="markdown (as the README holds it), text (aligned columns) or json (for scripts)")
+                   help="markdown (as docs/results.md holds it), text (aligned columns) or json (for scripts)")
 
     p = command(commands, "robustness", "how often lamBERT and w/o ML fail (collapsed, or not reading a task at the "
                 "end; docs/robustness.md): per sweep directory and pooled, with Clopper-Pearson intervals and exact "

@@ -53,7 +53,7 @@ def sweep_plan(models=MODEL_NAMES, seeds=SEEDS, settings=SWEEP_ORDER) -> dict[Jo
 
 
 def default_jobs() -> int:
-    """One job per core, one thread each: on 2 cores that trains ~2x the env steps/s of one 2-thread job (README)."""
+    """One job per core, one thread each: on 2 cores that trains ~2x the env steps/s of one 2-thread job (docs/performance.md)."""
     return max(1, os.cpu_count() or 1)
 
 
