@@ -216,7 +216,7 @@ DECISIVE_CANDIDATES = {
     "harder": ("MiniGrid-Fetch-8x8-N3-v0", "MiniGrid-GoToDoor-8x8-v0"),  # if the pilot's pair ends above 0.9
     "easier": ("MiniGrid-Fetch-6x6-N2-v0", "MiniGrid-GoToDoor-6x6-v0"),  # if it ends below 0.4
 }
-DECISIVE_TASKS = "paper"
+DECISIVE_TASKS = "paper"  # the pilot kept them: its pair at 0.53 and 0.66 over 600–800k steps (docs/decisive.md)
 
 
 def decisive(setting: str = "multitask", model: str = "lambert", seed: int = 0) -> ExperimentConfig:

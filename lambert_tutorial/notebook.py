@@ -16,10 +16,10 @@ from pathlib import Path
 
 from lambert_tutorial.agents import MODEL_NAMES, MODELS
 from lambert_tutorial.analysis.curves import gap_curve
-from lambert_tutorial.config import ExperimentConfig, preset_config
+from lambert_tutorial.config import ExperimentConfig, preset_config, to_dict
 from lambert_tutorial.envs import task_name
 from lambert_tutorial.figures.plots import below
-from lambert_tutorial.runs.directory import RunDir
+from lambert_tutorial.runs.directory import RunDir, config_differences
 from lambert_tutorial.runs.sweep import Job, job_config
 from lambert_tutorial.runs.train import check_config, train
 from lambert_tutorial.runs.workers import worker_pool
@@ -29,10 +29,12 @@ REPO = Path(__file__).resolve().parents[1]  # the repository root of a source ch
 SHIPPED = REPO / "results" / "small"  # the runs this project trained and ships
 FIRST_SWEEP = REPO / "results" / "first-sweep"  # its first sweep, at the values tuned on lamBERT alone (docs/first-sweep.md)
 OWN_RUNS = REPO / "runs" / "small"  # where TRAIN = True trains (resumes) the small preset
+ROBUSTNESS = REPO / "results" / "robustness"  # lamBERT and w/o ML failing as lr rises (docs/robustness.md)
 
 
 # What a run writes while it trains, and nothing a notebook reads: left out of the fingerprint
 NOT_READ = (RunDir.CHECKPOINT, RunDir.LOCK, RunDir.HOLDER)
+FIGURES = "figures"  # results/<sweep>/figures: drawn for the docs from the runs, read by no notebook
 
 
 def _logged_to_its_end(run: RunDir) -> bool:
@@ -46,11 +48,12 @@ def results_fingerprint(directories: Sequence[Path]) -> str:
     prints it beside its outputs, and tests/test_notebooks_current.py recomputes it, so that outputs computed from
     other runs than the shipped ones fail the suite. Left out: what a training run writes and no notebook reads
     (its checkpoint, lock, temporary files), and every file of a run still training (its log grows every update;
-    a notebook reads a run once it has finished)."""
+    a notebook reads a run once it has finished); the figures `lambert-tutorial figures` draws for the docs (no
+    notebook reads them: each draws its own)."""
     finished: dict[Path, bool] = {}
 
     def read(path: Path) -> bool:
-        if path.name in NOT_READ or path.name.startswith("."):
+        if path.name in NOT_READ or path.name.startswith(".") or FIGURES in path.relative_to(REPO).parts:
             return False
         run = next((d for d in path.parents if (d / RunDir.CONFIG).exists() and (d / RunDir.LOG).exists()), None)
         if run is None:
@@ -142,6 +145,12 @@ def always_trains(params: Parameters, preset: str) -> Parameters:
                       runs=_temporary_directory("lambert-live-"))
 
 
+def read_only(runs: Path, preset: str = "small") -> Parameters:
+    """The seed-0 runs under `runs`, read and drawn (`train_live` trains nothing for them): a notebook's committed
+    live runs."""
+    return Parameters(quick=False, trains=False, preset=preset, seeds=[0], runs=runs)
+
+
 def _live_config(params: Parameters, setting: str, model: str, seed: int, env: str | None, steps: int | None,
                  overrides: Sequence[str]) -> ExperimentConfig:
     """The preset's config of one live run: a sweep job's (the `--set` overrides applied), its task and steps
@@ -164,26 +173,34 @@ def _train_in_worker(cfg: ExperimentConfig, out: Path, threads: int) -> Path:
 
 class LivePlot:
     """One return curve per run and, with `gap_task`, the reading probe's gap on that task (the return under the
-    true mission minus under another of the scene), redrawn from the runs' logs."""
+    true mission minus under another of the scene) and, with `health`, pi's spread over observations on a log scale
+    (a collapse is a spread below `health.COLLAPSE_TOLERANCE`, a dip is not), redrawn from the runs' logs."""
 
     def __init__(self, runs: dict[str, tuple[RunDir, str]], title: str, target: float | None,
-                 gap_task: str | None):
+                 gap_task: str | None, health: bool = False):
         from IPython.display import display
         from matplotlib.figure import Figure
 
         from lambert_tutorial.figures.plots import thousands
+        from lambert_tutorial.health import COLLAPSE_TOLERANCE
 
         self.runs, self.gap_task = runs, gap_task
-        panels = 2 if gap_task else 1
-        self.fig = Figure(figsize=(7 * panels, 3.8), layout="constrained")
-        self.axes = self.fig.subplots(1, panels, squeeze=False, sharex=True)[0]  # one x range: read side by side
+        self.columns = ["return_mean"] + ["gap"] * bool(gap_task) + ["pi_spread"] * health
+        self.fig = Figure(figsize=(4.8 * len(self.columns), 3.8), layout="constrained")  # 3 panels: 14.4 in
+        self.axes = self.fig.subplots(1, len(self.columns), squeeze=False, sharex=True)[0]  # one x range
         self.axes[0].set(xlabel="env steps", ylabel="mean return", ylim=(0, 1), title=f"{title}: live")
         if target is not None:
             self.axes[0].axhline(target, color="0.4", linestyle="--", linewidth=1, label=f"target {target:g}")
-        if gap_task:
-            self.axes[1].set(xlabel="env steps", ylabel="gap: true - other mission", ylim=(-0.3, 1),
-                             title=f"{title}: does it read its mission?")
-            self.axes[1].axhline(0, color="0.4", linewidth=0.8)
+        for ax, column in zip(self.axes[1:], self.columns[1:]):
+            if column == "gap":
+                ax.set(xlabel="env steps", ylabel="gap: true - other mission", ylim=(-0.3, 1),
+                       title="does it read its mission?")
+                ax.axhline(0, color="0.4", linewidth=0.8)
+            else:
+                ax.set(xlabel="env steps", ylabel="pi spread over observations", yscale="log", ylim=(1e-6, 2),
+                       title="collapsed? (pi the same everywhere)")
+                ax.axhline(COLLAPSE_TOLERANCE, color="0.4", linestyle=":", linewidth=1,
+                           label=f"collapse: below {COLLAPSE_TOLERANCE:g}")
         for ax in self.axes:
             ax.xaxis.set_major_formatter(thousands)
         self.lines = {label: [ax.plot([], [], color=color, label=label)[0] for ax in self.axes]
@@ -196,7 +213,8 @@ class LivePlot:
         for label, (run, _) in self.runs.items():
             if not run.log_file.exists():
                 continue
-            curves = [run.curve()] + ([gap_curve(run.path, self.gap_task)] if self.gap_task else [])
+            curves = [gap_curve(run.path, self.gap_task) if column == "gap" else run.curve(column)
+                      for column in self.columns]
             for line, (steps, values) in zip(self.lines[label], curves):
                 line.set_data(steps, values)
         for ax in self.axes:
@@ -212,13 +230,16 @@ class LivePlot:
 
 
 def train_live(params: Parameters, setting: str, models=MODEL_NAMES, env: str | None = None, steps: int | None = None,
-               target: float | None = None, overrides: Sequence[str] = (), jobs: int = 1, gap: bool = False):
-    """Train (or resume, or skip if finished) each run, redrawing one return curve per run after every update.
+               target: float | None = None, overrides: Sequence[str] = (), jobs: int = 1, gap: bool = False,
+               health: bool = False):
+    """Train (or resume, or skip if finished) each run, redrawing one return curve per run after every update; when
+    `params` reads runs rather than trains them, draw what their logs hold (each run must be there).
 
     `env`, `steps` and `overrides` (`section.field=value`) change the preset's tasks, env steps and other values,
     as `train --env`, `--steps` and `--set` do; `target` draws a return level to reach, dashed; `gap` adds a panel
-    with the reading probe's gap on the task. `jobs` > 1 trains that many runs at once in worker processes, with
-    1/jobs of the cores each. The final title gives the wall time of the whole call.
+    with the reading probe's gap on the task, `health` one with pi's spread (`LivePlot`). `jobs` > 1 trains that
+    many runs at once in worker processes, with 1/jobs of the cores each. The final title gives the wall time of
+    the whole call, or the training time the runs' logs record.
     """
     configs = {(model, seed): _live_config(params, setting, model, seed, env, steps, overrides)
                for model in models for seed in params.seeds}
@@ -227,9 +248,20 @@ def train_live(params: Parameters, setting: str, models=MODEL_NAMES, env: str | 
         check_config(cfg, tokenizer)  # a bad value is refused before any run starts
     title = f"{setting}, {task_name(env)}" if env else setting
     gap_task = task_name(next(iter(configs.values())).env_ids[0]) if gap else None
-    plot = LivePlot({f"{MODELS[model].label}, seed {seed}": (RunDir.of(params.runs, setting, model, seed),
-                                                            MODELS[model].color) for model, seed in configs},
-                    title, target, gap_task)
+    runs = {(model, seed): RunDir.of(params.runs, setting, model, seed) for model, seed in configs}
+    if not params.trains:  # the committed runs must be what training with these values would give
+        missing = [str(run.path) for run in runs.values() if not run.log_file.is_file()]
+        if missing:
+            raise FileNotFoundError(f"no run to draw at {', '.join(missing)}; train it with the live switch on")
+        for key, cfg in configs.items():
+            if differ := config_differences(runs[key].read_config(), to_dict(cfg)):
+                raise ValueError(f"{runs[key].path} was trained with other values: {', '.join(differ)}")
+    plot = LivePlot({f"{MODELS[model].label}, seed {seed}": (runs[model, seed], MODELS[model].color)
+                     for model, seed in configs}, title, target, gap_task, health)
+    if not params.trains:
+        seconds = max(float(run.log_rows()[-1]["wall_s"]) for run in runs.values())
+        plot.finish(f"{title}: the committed runs (at most {seconds:.0f} s of training each)")
+        return plot.fig
     start = time.perf_counter()
     if jobs == 1:
         for cfg in configs.values():

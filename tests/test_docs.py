@@ -43,3 +43,15 @@ def test_the_reference_pattern_finds_what_it_should():
     text = "see the README's *Results* and (see *Performance*), the *Presets* section, and section *A, then B*."
     assert [next(g for g in m.groups() if g) for m in REFERENCE.finditer(text)] == [
         "Results", "Performance", "Presets", "A, then B"]
+
+
+def test_the_readme_is_a_front_door_and_every_page_it_names_exists():
+    """At most 200 lines; the three commands CI and a new user run; each docs page it links to exists, and every
+    docs page is linked from it."""
+    readme = (REPO / "README.md").read_text()
+    assert len(readme.splitlines()) <= 200
+    for marker in ("<!-- main command -->", "<!-- test command -->", "<!-- site command -->"):
+        assert marker in readme, marker
+    linked = set(re.findall(r"\]\((docs/[\w-]+\.md)\)", readme))
+    assert all((REPO / page).is_file() for page in linked), linked
+    assert {f"docs/{p.name}" for p in (REPO / "docs").glob("*.md")} <= linked

@@ -56,6 +56,9 @@ def test_explorer_draws_each_agents_recorded_attention_policy_and_value(explorer
         np.testing.assert_array_equal(drawn["probs"], rec.probs[t])
         assert drawn["value"] == rec.values[t] and drawn["action"] == ACTION_NAMES[rec.actions[t]]
     assert explorer.panels[0][2].value != explorer.panels[1][2].value  # two models, two pictures
+    scales = [d["scales"] for d in explorer.drawn]  # both models on one scale per channel: the larger of the two
+    assert scales[0] == scales[1] == tuple(max(float(d[key].max()) for d in explorer.drawn)
+                                           for key in ("type", "color", "words"))
 
 
 def test_explorer_defaults_and_linked_play(explorer):

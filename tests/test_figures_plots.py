@@ -100,9 +100,10 @@ def test_reward_curves_panels_lines_and_legends(curves):
                                                "(b) Multitask: Fetch + GoToDoor",
                                                "(c) Transfer: GoToObject"]
     legend = [t.get_text() for t in axes[0].get_legend().get_texts()]
-    assert legend == ["lamBERT (prop.) (3 seeds)", "lamBERT (w/o ML) (3 seeds)", "CNN+GRU (3 seeds)"]
+    shade = "shade: mean ± 0.5σ over seeds"  # each figure says what its band is: not an interval
+    assert legend == ["lamBERT (prop.) (3 seeds)", "lamBERT (w/o ML) (3 seeds)", "CNN+GRU (3 seeds)", shade]
     assert [t.get_text() for t in axes[1].get_legend().get_texts()] == ["lamBERT (prop.) (3 seeds)",
-                                                                         "CNN+GRU (1 seed)"]
+                                                                         "CNN+GRU (1 seed)", shade]
     for ax in axes:
         assert ax.get_ylim() == (0.0, 1.0)
         assert ax.get_xlabel() == "env steps" and ax.get_ylabel() == "return"
@@ -113,8 +114,8 @@ def test_reward_curves_panels_lines_and_legends(curves):
 def test_reward_curves_colors_and_shaded_bands(curves):
     ax = reward_curves(curves).axes[0]
     assert [line.get_color() for line in ax.get_lines()] == [MODELS[m].color for m in MODELS]
-    bands = [c for c in ax.collections if isinstance(c, PolyCollection)]
-    assert len(bands) == len(MODELS)
+    bands = [c for c in ax.collections if isinstance(c, PolyCollection) and c.get_paths()]
+    assert len(bands) == len(MODELS)  # and the legend's proxy of the shade, empty
 
 
 def test_reward_curves_line_data_equals_mean_band_and_band_is_half_sigma(curves):
@@ -175,6 +176,18 @@ def test_reward_curves_draw_the_random_policy_dashed_and_stamp_untrained_runs(cu
     assert "random policy (0.11)" in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert "not trained" in [t.get_text() for t in fig.texts]
     assert not reward_curves(curves).texts  # a trained run's figure carries no stamp
+
+
+def test_many_panels_wrap_into_rows_of_three_with_one_legend_and_their_titles_as_y_labels(curves):
+    panels = {name: curves["scratch"] for name in ("entropy", "approx_kl", "kl_floor", "clip_frac", "value_loss",
+                                                   "pi_spread", "mission_tv")}
+    fig = drawn(curve_panels(panels, ylabel=None, ylim=None))
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(shown) == 7 and fig.get_figwidth() <= 15  # three a row: no figure wider than a screen
+    assert [ax.get_ylabel() for ax in shown] == list(panels)
+    assert all(ax.get_legend() is None for ax in shown) and len(fig.legends) == 1  # one legend, not seven
+    legend, lowest = fig.legends[0].get_window_extent(), min(ax.get_window_extent().y0 for ax in shown)
+    assert legend.y1 <= lowest  # under every panel
 
 
 def test_curve_panels_give_each_entry_its_panel_its_chance_line_and_an_open_axis_on_request(curves):

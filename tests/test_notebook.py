@@ -4,7 +4,9 @@ import pytest
 
 import lambert_tutorial.notebook as notebook
 from lambert_tutorial.envs import GOTO_DOOR
-from lambert_tutorial.notebook import always_trains, finished_run, parameters, runs_are_complete, train_live
+from lambert_tutorial.health import COLLAPSE_TOLERANCE
+from lambert_tutorial.notebook import (always_trains, finished_run, parameters, read_only, runs_are_complete,
+                                      train_live)
 from lambert_tutorial.runs.directory import RunDir
 from lambert_tutorial.runs.files import save_checkpoint
 from lambert_tutorial.runs.sweep import sweep
@@ -82,6 +84,32 @@ def test_train_live_trains_runs_side_by_side_with_overrides_and_draws_each_retur
         assert list(gap_line.get_ydata()) == list(true - false) and len(true) > 0
     with pytest.raises(ValueError, match="ppo.epochs"):  # refused before any run starts
         train_live(always_trains(parameters(), "small"), "scratch", overrides=("ppo.epochs=many",))
+
+
+def test_train_live_draws_committed_runs_with_their_health_and_refuses_ones_of_other_values(monkeypatch):
+    """Reading, not training: the runs' logs drawn as they are, pi's spread on a log scale beside the return and the
+    gap, the collapse line on it; a run trained with other values, or none, is refused rather than drawn."""
+    monkeypatch.setenv("LAMBERT_QUICK", "1")
+    live = always_trains(parameters(), "small")
+    train_live(live, "scratch", models=("lambert", "lambert-noml"), overrides=("ppo.epochs=1",), jobs=2)
+    committed = read_only(live.runs, preset="quick")
+    stamps = {model: RunDir.of(live.runs, "scratch", model, 0).log_file.stat().st_mtime_ns
+              for model in ("lambert", "lambert-noml")}
+    fig = train_live(committed, "scratch", models=("lambert", "lambert-noml"), overrides=("ppo.epochs=1",),
+                     gap=True, health=True)
+    returns, gaps, spread = fig.axes
+    assert spread.get_yscale() == "log" and returns.get_xlim() == spread.get_xlim()
+    floor, *lines = spread.get_lines()
+    assert list(floor.get_ydata()) == [COLLAPSE_TOLERANCE] * 2
+    for model, line in zip(("lambert", "lambert-noml"), lines):
+        run = RunDir.of(live.runs, "scratch", model, 0)
+        assert list(line.get_ydata()) == list(run.curve("pi_spread")[1]) and len(line.get_ydata()) == 2
+        assert run.log_file.stat().st_mtime_ns == stamps[model]  # nothing trained again
+    assert "the committed runs" in returns.get_title()
+    with pytest.raises(ValueError, match="other values: ppo.epochs"):
+        train_live(committed, "scratch", models=("lambert",))
+    with pytest.raises(FileNotFoundError, match="no run to draw"):
+        train_live(committed, "scratch", models=("cnn-gru",), overrides=("ppo.epochs=1",))
 
 
 def test_finished_run_names_only_a_run_trained_to_its_end(tmp_path):

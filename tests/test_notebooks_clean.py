@@ -93,14 +93,46 @@ def markdown_cells(path: Path) -> list[str]:
     return [source(c) for c in cells_of_type(path, "markdown")]
 
 
+SENTENCE_END = re.compile(r"(?<=[.!?])\s+(?=[A-Z*`\"(])")  # "Fig. 5" and "sec. 3.2" do not end a sentence
+PROSE_WORDS = 2_500  # a notebook is a lesson, not a lab log: longer records belong in docs/
+WORD = re.compile(r"[A-Za-z0-9_']+")
+NOT_PROSE = (re.compile(r"```.*?```", re.S), re.compile(r"\$\$.*?\$\$", re.S), re.compile(r"\$[^$\n]+\$"),
+             re.compile(r"<[^>]+>"))  # code in a solution, display and inline math, HTML tags
+
+
+def prose_words(markdown: str) -> int:
+    for pattern in NOT_PROSE:
+        markdown = pattern.sub(" ", markdown)
+    return len(WORD.findall(markdown))
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
-def test_every_notebook_is_a_lesson_with_goals_times_summary_exercises_and_a_next_step(path):
+def test_every_notebook_opens_with_its_goal_and_one_line_of_run_time(path):
+    """The first cell: the title, the goal in at most three sentences, what it builds on, and one line of run time
+    (the machines and every mode's times live in 00's table)."""
+    title, goal, *rest = markdown_cells(path)[0].split("\n\n")
+    assert title.startswith("# ") and len(rest) == 1, f"{path.name}: title, goal, then builds-on and run time"
+    sentences = SENTENCE_END.split(" ".join(goal.split()))
+    assert 1 <= len(sentences) <= 3, f"{path.name}: the goal takes {len(sentences)} sentences: {sentences}"
+    builds, run_time = rest[0].split("\n**Run time:**")
+    assert builds.startswith("**Builds on:**"), path.name
+    run_time = " ".join(run_time.split())
+    assert "quick mode" in run_time and "default" in run_time and len(run_time) <= 200, (path.name, run_time)
+
+
+def test_prose_words_leave_out_code_math_and_tags():
+    assert prose_words("Two words $x^2$ and\n```python\nprint(1)\n```\n<b>bold</b> $$L = 1$$") == 4
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
+def test_no_notebook_has_more_prose_than_a_lesson(path):
+    words = sum(prose_words(cell) for cell in markdown_cells(path))
+    assert words <= PROSE_WORDS, f"{path.name} has {words:,} words of prose (at most {PROSE_WORDS:,})"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
+def test_every_notebook_is_a_lesson_with_a_summary_exercises_and_a_next_step(path):
     cells = markdown_cells(path)
-    header = cells[0]
-    for part in ("**What you will learn**", "**Builds on:**", "**Run time"):
-        assert part in header, f"the first cell of {path.name} lacks {part!r}"
-    run_time = header[header.index("**Run time"):]
-    assert "quick mode" in run_time and "default mode" in run_time, f"{path.name} gives no quick and default times"
     assert any(c.startswith("## Summary") for c in cells), f"{path.name} has no '## Summary' cell"
     exercises = next((c for c in cells if c.startswith("## Exercises")), "")
     count = len(re.findall(r"^\*\*\d+\.", exercises, flags=re.M))

@@ -50,6 +50,8 @@ def test_the_fingerprint_changes_with_a_finished_runs_files_and_not_with_a_train
     before = results_fingerprint([tmp_path / "results"])
     (tmp_path / "results" / "scratch" / "training" / "seed0" / "log.csv").write_text("update,step,return_mean\n")
     (tmp_path / "results" / "scratch" / "finished" / "seed0" / "checkpoint.pt").write_bytes(b"a resume's state")
+    (tmp_path / "results" / "figures").mkdir()  # the docs' figures, drawn again: no notebook reads them
+    (tmp_path / "results" / "figures" / "reward_curves.png").write_bytes(b"a figure drawn again")
     assert results_fingerprint([tmp_path / "results"]) == before
     (tmp_path / "results" / "scratch" / "finished" / "seed0" / "log.csv").write_text("update,step,return_mean\n1,128,0.6\n")
     assert results_fingerprint([tmp_path / "results"]) != before

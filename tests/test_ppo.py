@@ -1,3 +1,4 @@
+import copy
 import math
 from dataclasses import replace
 
@@ -42,6 +43,15 @@ def test_clipped_surrogate_on_toy_numbers():
     adv = torch.tensor([1.0, 1.0, -1.0])
     # min(1.5, 1.2) = 1.2;  min(.5, .8) = .5;  min(-1.1, -1.1) = -1.1;  mean .2, negated
     torch.testing.assert_close(clipped_surrogate(new, old, adv, clip_eps=0.2), torch.tensor(-0.2))
+
+
+def test_the_clip_stops_only_the_push_further_out():
+    """Ratios 1.5, 0.5, 1.5, 0.5 with advantages +1, -1, -1, +1 (notebook 04's example): the first two are beyond the
+    clip in the direction their advantage pushes and get no gradient; the last two, moved the other way, keep
+    the unclipped one, -r A / 4."""
+    new = torch.log(torch.tensor([1.5, 0.5, 1.5, 0.5])).requires_grad_()
+    clipped_surrogate(new, torch.zeros(4), torch.tensor([1.0, -1.0, -1.0, 1.0]), clip_eps=0.2).backward()
+    torch.testing.assert_close(new.grad, torch.tensor([0.0, 0.0, 0.375, -0.125]))
 
 
 @pytest.fixture(scope="module")
@@ -294,3 +304,24 @@ def test_the_presets_treat_the_time_limit_as_the_task_does_and_a_bad_value_is_re
     with pytest.raises(ValueError, match="unknown ppo.time_limit 'ignore'; choose terminal, bootstrap"):
         train(cfg, tmp_path, progress=False)
     assert not any(tmp_path.iterdir())
+
+
+def test_an_update_draws_the_masks_then_one_shuffle_per_epoch_from_its_generator(rollout):
+    """PPOUpdate's order of random draws, which resume relies on: the masks (in `samples`), then one permutation
+    per epoch cut into minibatches of B. The same steps taken one by one give the same weights, bit for bit."""
+    tokenizer, cfg = Tokenizer(), quick("multitask", "lambert")
+    torch.manual_seed(1)
+    whole_agent = make_agent(cfg.model, tokenizer)
+    stepped_agent = copy.deepcopy(whole_agent)
+    variant = MODELS["lambert"].variant
+    PPOUpdate(whole_agent, tokenizer, variant, cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))(
+        rollout, torch.device("cpu"))
+    generator = torch.Generator().manual_seed(0)
+    stepped = PPOUpdate(stepped_agent, tokenizer, variant, cfg.ppo, cfg.mask, generator)
+    samples = stepped.samples(rollout)
+    n = len(samples["actions"])
+    for _ in range(cfg.ppo.epochs):
+        for idx in torch.randperm(n, generator=generator).split(cfg.ppo.minibatch_size):
+            stepped.step(*stepped.minibatch_loss({k: v[idx] for k, v in samples.items()}))
+    for p, q in zip(whole_agent.parameters(), stepped_agent.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=0, atol=0)

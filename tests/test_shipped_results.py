@@ -153,3 +153,14 @@ def test_the_results_pages_tables_are_what_tables_prints_for_the_shipped_runs():
     assert page.count("<!-- table ") == len(tables)
     for name, lines in tables.items():
         assert page.split(f"<!-- table {name} -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == lines, name
+
+
+def test_the_decisive_tasks_are_what_the_pilot_rule_picked_on_the_shipped_pilot():
+    from lambert_tutorial.analysis.decisive import pilot_levels, pilot_pick
+    from lambert_tutorial.config import DECISIVE_CANDIDATES, DECISIVE_TASKS, decisive
+
+    levels = pilot_levels(REPO / "results" / "decisive")
+    assert levels is not None, "the pilot pair has not passed 800k steps"
+    assert DECISIVE_TASKS == pilot_pick(levels)
+    pilot = RunDir.of(REPO / "results" / "decisive", "multitask", "lambert", 0).config()
+    assert pilot.env_ids == DECISIVE_CANDIDATES[DECISIVE_TASKS] == decisive().env_ids

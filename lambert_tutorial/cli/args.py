@@ -99,8 +99,8 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
     """Defaults shown after each option's help (not for required ones); the description and example as written."""
 
     def _get_help_string(self, action):
-        if action.default in (None, False, []) or action.required:
-            return action.help
+        if action.default in (None, False, []) or action.required or "(default:" in (action.help or ""):
+            return action.help  # a help that names its default says it in words, not as a machine's path
         return super()._get_help_string(action)
 
 

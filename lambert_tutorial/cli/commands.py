@@ -248,7 +248,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
-DEMO_RUN = Path(__file__).resolve().parents[2] / "results" / "small" / "multitask" / "lambert" / "seed0"
+SHIPPED_SWEEP = Path(__file__).resolve().parents[2] / "results" / "small"
+DEMO_RUN = SHIPPED_SWEEP / "multitask" / "lambert" / "seed0"
 
 
 def _policy_line(agent, tokens) -> str:
@@ -295,4 +296,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
         for name in MODELS:
             agent = make_agent(ModelConfig(name=name), tokenizer).eval()
             print(f"{name:>13}: {count_parameters(agent):,} parameters, untrained; {_policy_line(agent, tokens)}")
+    return 0
+
+
+def cmd_explore(args: argparse.Namespace) -> int:
+    """The live explorer alone (no notebook around it), served by Voila on 127.0.0.1 until Ctrl-C."""
+    import tempfile
+
+    from lambert_tutorial.figures.explorer_app import serve, voila_command
+
+    voila_command(Path("explorer.ipynb"), args.port)  # Voila missing: one line saying how to install it, before anything
+    with tempfile.TemporaryDirectory(prefix="lambert-explore-") as directory:
+        return serve(args.runs, args.seed, args.env, args.port, Path(directory))
+
+
+def cmd_export_explorer(args: argparse.Namespace) -> int:
+    """Record the static explorer's scenes with a sweep's multitask lamBERT and w/o ML into its data file."""
+    from lambert_tutorial.figures.static_explorer import export
+
+    torch.set_num_threads(1)  # one observation at a time
+    path = export(args.runs or SHIPPED_SWEEP, args.out, seed=args.seed)
+    print(f"wrote {path} ({path.stat().st_size:,} bytes)")
     return 0

@@ -12,8 +12,8 @@ from lambert_tutorial.agents import MODEL_NAMES
 from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli.args import (Parser, add_common, command, env_id, existing_dir, gif_file,
                                        non_negative_float, non_negative_int, positive_int, run_dir, writable_dir)
-from lambert_tutorial.cli.commands import (DEMO_RUN, EVAL_EPISODES, FORMATS, QUICK_EVAL_EPISODES, cmd_bench, cmd_claims, cmd_compare,
-                                           cmd_demo, cmd_evaluate, cmd_robustness, cmd_figures, cmd_health, cmd_reproduce,
+from lambert_tutorial.cli.commands import (DEMO_RUN, EVAL_EPISODES, FORMATS, QUICK_EVAL_EPISODES, SHIPPED_SWEEP, cmd_bench,
+                                           cmd_claims, cmd_compare, cmd_demo, cmd_evaluate, cmd_explore, cmd_export_explorer, cmd_robustness, cmd_figures, cmd_health, cmd_reproduce,
                                            cmd_summarize, cmd_tables, cmd_train, cmd_tune,
                                            cmd_visualize)
 from lambert_tutorial.config import PRESETS, SETTINGS
@@ -178,8 +178,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", default=GOTO_DOOR, choices=[GOTO_OBJECT, GOTO_DOOR, FETCH], help="gymnasium id")
     p.add_argument("--seed", type=int, default=0, help="environment seed (and the untrained agents' weights)")
     p.add_argument("--run", type=Path, default=DEMO_RUN,
-                   help="the trained run to show (default: the shipped multitask lamBERT of seed 0)")
+                   help="the trained run to show (default: results/small/multitask/lambert/seed0, the shipped multitask "
+                        "lamBERT of seed 0)")
     p.add_argument("--untrained", action="store_true", help="show the three agents untrained instead")
+
+    p = command(commands, "explore", "the attention explorer alone, in a browser: the multitask lamBERT beside w/o ML "
+                "on one scene, step by step, replayed under an instruction you type (Voila on 127.0.0.1; the "
+                "notebooks extra)", "lambert-tutorial explore --port 8866", cmd_explore)
+    p.add_argument("--runs", type=existing_dir, default=SHIPPED_SWEEP,
+                   help="a sweep's directory holding multitask lamBERT and w/o ML runs (default: results/small, the "
+                        "shipped sweep)")
+    p.add_argument("--seed", type=int, default=0, help="the runs' seed, and the first scene's")
+    p.add_argument("--env", default=GOTO_DOOR, choices=[GOTO_DOOR, FETCH, GOTO_OBJECT], help="the first scene's task")
+    p.add_argument("--port", type=positive_int, default=8866, help="the port on 127.0.0.1")
+
+    p = command(commands, "export-explorer", "record the static explorer's scenes (6 GoToDoor, 6 Fetch, each under "
+                "every mission naming a thing in it) with a sweep's multitask lamBERT and w/o ML into the data file "
+                "its page draws, no Python behind it (site/_extra/explorer/)",
+                "lambert-tutorial export-explorer --out site/_extra/explorer", cmd_export_explorer)
+    p.add_argument("--runs", type=existing_dir, help="a sweep's directory (default: results/small, the shipped sweep)")
+    p.add_argument("--seed", type=int, default=0, help="the runs' seed")
+    p.add_argument("--out", type=writable_dir, required=True, help="writes OUT/explorer-data.json")
     return parser
 
 

@@ -1,7 +1,9 @@
 """The paper's attention figure (Fig. 6) and the explorer's view: the [CLS] row of a layer, split by the token layout.
 
-Each head gets its own 7x7 type map and color map, every map of a figure on one color scale, the agent's cell
-marked; the word weights are grouped bars, one color per head.
+Each head gets its own 7x7 type map and color map, the agent's cell marked; the word weights are grouped bars, one
+color per head. One scale per channel: the type maps of a figure share one, the color maps another and the word bars
+a third (a type head gives a cell up to ~0.9, a color head ~0.05: on one scale every color map is blank), and a
+figure that compares two models takes one `Scales` for both.
 """
 
 from __future__ import annotations
@@ -28,6 +30,20 @@ class ClsAttention(NamedTuple):
     type: np.ndarray  # (heads, 7, 7): row, col of the view as the picture shows it (agent at row 6, col 3)
     color: np.ndarray  # (heads, 7, 7)
     words: np.ndarray  # (heads, n_words)
+
+
+class Scales(NamedTuple):
+    """The top of each channel's color scale (type maps, color maps) and of the word bars."""
+
+    type: float
+    color: float
+    words: float
+
+    @staticmethod
+    def of(atts: Sequence[ClsAttention]) -> "Scales":
+        """The largest weight of each channel over `atts`: every map and bar drawn whole on its own scale."""
+        top = [max(max(float(getattr(a, channel).max()) for a in atts), 1e-12) for channel in Scales._fields]
+        return Scales(*top)
 
 
 def split_cls_row(cls_row: np.ndarray, n_words: int) -> ClsAttention:
@@ -59,7 +75,7 @@ def frame_panel(ax: Axes, frame: np.ndarray, view_box: Sequence[int] | None, tit
 
 
 def map_panel(ax: Axes, weights: np.ndarray, vmax: float, title: str, title_color, view: np.ndarray | None):
-    """One head's 7x7 map of one channel on the figure's scale, the agent's cell marked; over its view if given."""
+    """One head's 7x7 map of one channel on its channel's scale, the agent's cell marked; over its view if given."""
     if view is not None:
         ax.imshow(view, extent=CELL_EXTENT)
     image = ax.imshow(weights, cmap=MAP_CMAP, vmin=0, vmax=vmax, extent=CELL_EXTENT, interpolation="nearest",
@@ -72,27 +88,42 @@ def map_panel(ax: Axes, weights: np.ndarray, vmax: float, title: str, title_colo
     return image
 
 
-def _word_panel(ax: Axes, weights: np.ndarray, words: Sequence[str], heads: Sequence[int]) -> None:
-    """Grouped bars: each mission word's weight from each head, one color per head."""
+def _word_panel(ax: Axes, weights: np.ndarray, words: Sequence[str], heads: Sequence[int], top: float) -> None:
+    """Grouped bars on the scale `top`: each mission word's weight from each head, one color per head."""
     width = 0.8 / len(heads)
     x = np.arange(len(words))
     for k, (head, color) in enumerate(zip(heads, head_colors(heads))):
         ax.bar(x + (k - (len(heads) - 1) / 2) * width, weights[k], width, color=color, label=f"head {head + 1}")
     ax.set_xticks(x, words, rotation=45, ha="right", fontsize=8)
+    ax.set_ylim(0, 1.05 * top)  # every bar whole
     ax.set_title("words", fontsize=9)
 
 
+def _heads_legend(ax: Axes) -> None:
+    """The heads' colors beside the word panel, outside its bars."""
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False, borderaxespad=0)
+
+
 def _step_row(axes: Sequence[Axes], frame: np.ndarray, view_box, att: ClsAttention, words: Sequence[str],
-              heads: Sequence[int], vmax: float, view: np.ndarray | None, title: str):
-    """One step on 2 + 2 x heads axes: frame, each head's type map, each head's color map, word bars."""
+              heads: Sequence[int], scales: Scales, view: np.ndarray | None, title: str):
+    """One step on 2 + 2 x heads axes: frame, each head's type map, each head's color map, word bars; the last
+    type map's and color map's images, for the colorbars."""
     frame_panel(axes[0], frame, view_box, title)
     colors = head_colors(heads)
     n = len(heads)
     for k, head in enumerate(heads):
-        image = map_panel(axes[1 + k], att.type[k], vmax, f"head {head + 1}: type", colors[k], view)
-        map_panel(axes[1 + n + k], att.color[k], vmax, f"head {head + 1}: color", colors[k], view)
-    _word_panel(axes[-1], att.words, words, heads)
-    return image
+        type_image = map_panel(axes[1 + k], att.type[k], scales.type, f"head {head + 1}: type", colors[k], view)
+        color_image = map_panel(axes[1 + n + k], att.color[k], scales.color, f"head {head + 1}: color", colors[k],
+                                view)
+    _word_panel(axes[-1], att.words, words, heads, scales.words)
+    return type_image, color_image
+
+
+def _colorbars(fig: Figure, images, type_axes: list[Axes], color_axes: list[Axes], shrink: float) -> None:
+    """One colorbar per channel, under the maps it scales."""
+    for image, axes, name in zip(images, (type_axes, color_axes), ("type", "color")):
+        fig.colorbar(image, ax=axes, shrink=shrink, location="bottom", aspect=30, pad=0.02,
+                     label=f"attention weight: {name} maps")
 
 
 def _layout(fig: Figure, rows: int, heads: int):
@@ -102,14 +133,15 @@ def _layout(fig: Figure, rows: int, heads: int):
 
 def explorer_view(frame: np.ndarray, view_box: Sequence[int] | None, att: ClsAttention, words: Sequence[str],
                   heads: Sequence[int], view: np.ndarray | None = None, title: str = "",
-                  stamp_text: str | None = None) -> Figure:
-    """One step of the explorer in a row: frame with the view outlined, each head's two maps, word bars."""
-    fig = Figure(figsize=(2.6 + 1.45 * 2 * len(heads) + 2.4, 2.9), layout="constrained")
-    axes = _layout(fig, 1, len(heads))[0]
-    vmax = max(float(att.type.max()), float(att.color.max()), 1e-12)
-    image = _step_row(axes, frame, view_box, att, words, heads, vmax, view, title)
-    fig.colorbar(image, ax=axes[1:-1].tolist(), shrink=0.8, label="attention weight", pad=0.01)
-    axes[-1].legend(fontsize=7, loc="upper right")
+                  stamp_text: str | None = None, scales: Scales | None = None) -> Figure:
+    """One step of the explorer in a row: frame with the view outlined, each head's two maps, word bars; on
+    `scales` (default: this step's own), which the explorer shares between the models it shows."""
+    n = len(heads)
+    fig = Figure(figsize=(2.6 + 1.45 * 2 * n + 3.0, 3.5), layout="constrained")
+    axes = _layout(fig, 1, n)[0]
+    images = _step_row(axes, frame, view_box, att, words, heads, scales or Scales.of([att]), view, title)
+    _colorbars(fig, images, axes[1:1 + n].tolist(), axes[1 + n:-1].tolist(), shrink=0.9)
+    _heads_legend(axes[-1])
     return stamp(fig, stamp_text)
 
 
@@ -125,12 +157,13 @@ def step_title(t: int, actions: Sequence[int] | None, probs: np.ndarray | None) 
 def attention_figure(frames: np.ndarray, cls_rows: np.ndarray, words: Sequence[str], layer: int = 1,
                      steps: Sequence[int] | None = None, view_boxes: np.ndarray | None = None,
                      title: str | None = None, stamp_text: str | None = None, actions: Sequence[int] | None = None,
-                     probs: np.ndarray | None = None) -> Figure:
+                     probs: np.ndarray | None = None, scales: Scales | None = None) -> Figure:
     """Paper Fig. 6: [CLS] attention of one layer (default the second) at a few steps of an episode.
 
     frames (T, H, W, 3), cls_rows (T, layers, heads, L); one row per step: frame, each head's type map, each
-    head's color map (all maps on one scale), word bars. `actions` (T,) and `probs` (T, n_actions): each row is
-    titled with the action taken there and pi of it.
+    head's color map, word bars, each channel on its own scale over the steps drawn (or `scales`, to compare two
+    models on one). `actions` (T,) and `probs` (T, n_actions): each row is titled with the action taken there and
+    pi of it.
     """
     cls_rows = np.asarray(cls_rows)
     if cls_rows.ndim != 4 or len(cls_rows) != len(frames):
@@ -143,17 +176,14 @@ def attention_figure(frames: np.ndarray, cls_rows: np.ndarray, words: Sequence[s
         raise ValueError(f"steps {steps} must be non-empty and within 0..{len(frames) - 1}")
     heads = list(range(cls_rows.shape[2]))
     atts = [split_cls_row(cls_rows[t, layer], len(words)) for t in steps]
-    vmax = max(max(float(a.type.max()), float(a.color.max())) for a in atts)
-    word_max = max(float(a.words.max()) for a in atts)
-    fig = Figure(figsize=(2.6 + 1.45 * 2 * len(heads) + 2.4, 2.3 * len(steps) + 0.6), layout="constrained")
-    axes = _layout(fig, len(steps), len(heads))
+    scales = scales or Scales.of(atts)  # each channel on one scale from step to step
+    n = len(heads)
+    fig = Figure(figsize=(2.6 + 1.45 * 2 * n + 3.0, 2.3 * len(steps) + 1.2), layout="constrained")
+    axes = _layout(fig, len(steps), n)
     for row, (t, att) in enumerate(zip(steps, atts)):
         box = None if view_boxes is None else view_boxes[t]
-        image = _step_row(axes[row], frames[t], box, att, words, heads, max(vmax, 1e-12), None,
-                          step_title(t, actions, probs))
-    for row in axes:  # word weights on one scale from step to step, every bar whole
-        row[-1].set_ylim(0, 1.05 * max(word_max, 1e-12))
-    fig.colorbar(image, ax=axes[:, 1:-1].ravel().tolist(), shrink=0.6, label="attention weight (all maps)", pad=0.01)
-    axes[0][-1].legend(fontsize=7, loc="upper right")
+        images = _step_row(axes[row], frames[t], box, att, words, heads, scales, None, step_title(t, actions, probs))
+    _colorbars(fig, images, axes[:, 1:1 + n].ravel().tolist(), axes[:, 1 + n:-1].ravel().tolist(), shrink=0.6)
+    _heads_legend(axes[0][-1])
     fig.suptitle(title or f"[CLS] attention of layer {layer + 1}; the agent's cell is marked")
     return stamp(fig, stamp_text)

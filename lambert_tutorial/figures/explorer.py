@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 from contextlib import contextmanager
 from html import escape
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -17,10 +18,10 @@ try:
 except ImportError:  # recording works without widgets (e.g. for `figures`); only Explorer needs them
     widgets = None
 
-from lambert_tutorial.figures.attention import explorer_view, split_cls_row
+from lambert_tutorial.figures.attention import Scales, explorer_view, split_cls_row
 from lambert_tutorial.envs import ACTION_NAMES, FETCH, GOTO_DOOR, GOTO_OBJECT, task_name
 from lambert_tutorial.figures.plots import NOT_TRAINED, figure_png
-from lambert_tutorial.figures.recording import NamedAgent, Recording, record_episode
+from lambert_tutorial.figures.recording import NamedAgent, Recording, load_named_agent, record_episode
 
 ALL_HEADS = -1  # the head selector's value for "all heads"
 
@@ -101,7 +102,9 @@ class Explorer:
         self.layer = widgets.Dropdown(description="layer")
         self.head = widgets.ToggleButtons(style={"button_width": "80px"})
         self.overlay = widgets.Checkbox(False, description="maps over the agent's view")
-        self.panels = [(widgets.HTML(), widgets.Image(format="png"), widgets.Image(format="png")) for _ in agents]
+        fit = {"max_width": "100%", "height": "auto"}  # a picture wider than the page shrinks, never clipped
+        self.panels = [(widgets.HTML(), widgets.Image(format="png", layout=fit), widgets.Image(format="png", layout=fit))
+                       for _ in agents]
         for widget, name in [(self.instruction, "instruction"), (self.replay_button, "replay"),
                              (self.message, "message")] + [(w, n) for panel in self.panels
                                                            for w, n in zip(panel, ("header", "policy", "attention"))]:
@@ -113,7 +116,7 @@ class Explorer:
             [widgets.HBox([self.env_id, self.seed, self.new_scene_button]),
              widgets.HBox([self.instruction, self.replay_button]), self.message,
              widgets.HBox([self.play, self.step, self.layer]), widgets.HBox([self.head, self.overlay])]
-            + [widgets.VBox([header, widgets.HBox([policy, attention])]) for header, policy, attention in self.panels])
+            + [widgets.VBox([header, policy, attention]) for header, policy, attention in self.panels])
         self.draw()
 
     def _play(self, env_id: str, seed: int, mission: str | None = None,
@@ -179,19 +182,22 @@ class Explorer:
         layer, n_heads = self.layer.value, self.recordings[0].attentions.shape[2]
         heads = list(range(n_heads)) if self.head.value == ALL_HEADS else [self.head.value]
         self.drawn = []
-        for agent, rec, (header, policy, attention) in zip(self.agents, self.recordings, self.panels):
-            t = min(self.step.value, len(rec) - 1)  # a shorter episode shows its last step
-            att = split_cls_row(rec.attentions[t, layer, heads, 0], len(rec.words))  # [CLS] row: (heads, L)
+        steps = [min(self.step.value, len(rec) - 1) for rec in self.recordings]  # a shorter episode: its last step
+        atts = [split_cls_row(rec.attentions[t, layer, heads, 0], len(rec.words))  # [CLS] row: (heads, L)
+                for rec, t in zip(self.recordings, steps)]
+        scales = Scales.of(atts)  # the models side by side on one scale per channel
+        for agent, rec, t, att, (header, policy, attention) in zip(self.agents, self.recordings, steps, atts,
+                                                                   self.panels):
             action = ACTION_NAMES[rec.actions[t]]
             view = rec.views[t] if self.overlay.value else None
             attention.value = figure_png(explorer_view(
                 rec.frames[t], rec.view_boxes[t], att, rec.words, heads, view, f"{agent.label}\nstep {t}: {action}",
-                None if agent.trained else NOT_TRAINED), self.dpi)
+                None if agent.trained else NOT_TRAINED, scales), self.dpi)
             policy.value = figure_png(policy_figure(rec.probs, rec.values, t, rec.actions[t], agent.label), self.dpi)
             header.value = self._header(agent, rec, t, over=self.step.value > t)
             self.drawn.append({"label": agent.label, "step": t, "layer": layer, "heads": heads, "type": att.type,
                                "color": att.color, "words": att.words, "probs": rec.probs[t],
-                               "value": float(rec.values[t]), "action": action})
+                               "value": float(rec.values[t]), "action": action, "scales": scales})
 
     @staticmethod
     def _header(agent: NamedAgent, rec: Recording, t: int, over: bool) -> str:
@@ -211,3 +217,13 @@ class Explorer:
 
     def _repr_mimebundle_(self, **kwargs):
         return self.widget._repr_mimebundle_(**kwargs)
+
+
+def explorer_of_runs(runs: str | Path, seed: int = 0, env_id: str = GOTO_DOOR, **options) -> Explorer:
+    """The explorer of a sweep's multitask lamBERT and w/o ML of `seed` (untrained, and saying so, where a run has
+    no weights), on scene `seed` of `env_id`: what `lambert-tutorial explore` serves."""
+    from lambert_tutorial.runs.directory import RunDir
+
+    agents = [load_named_agent(RunDir.of(Path(runs), "multitask", model, seed).path, model, seed=k)
+              for k, model in enumerate(("lambert", "lambert-noml"))]
+    return Explorer(agents, env_id, seed=seed, **options)

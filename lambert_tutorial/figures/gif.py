@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 
 from lambert_tutorial.agents import MODELS
 from lambert_tutorial.envs import ACTION_NAMES, make_env
-from lambert_tutorial.figures.attention import ClsAttention, frame_panel, map_panel, split_cls_row
+from lambert_tutorial.figures.attention import ClsAttention, Scales, frame_panel, map_panel, split_cls_row
 from lambert_tutorial.figures.recording import view_box
 from lambert_tutorial.policy import Policy, load_agent
 from lambert_tutorial.runs.files import atomic_write
@@ -87,7 +87,7 @@ def play_episode(policy: Policy, env: gym.Env, seed: int, deterministic: bool, a
     return shots, Played(obs["mission"], seed, steps, reward)
 
 
-def draw_shot(fig: Figure, axes, shot: Shot, vmax: float) -> None:
+def draw_shot(fig: Figure, axes, shot: Shot, scales: Scales | None) -> None:
     """Redraw the axes with one picture: frame (+ the type and color attention maps over the agent's view)."""
     for ax in axes:  # remove the last picture's artists (faster than ax.clear(), which rebuilds the ticks)
         for artist in [*ax.images, *ax.patches, *ax.lines]:
@@ -95,8 +95,8 @@ def draw_shot(fig: Figure, axes, shot: Shot, vmax: float) -> None:
     with rc_context({"axes.titley": 1.0}):  # a fixed title place: no search for room above each axes per frame
         frame_panel(axes[0], shot.frame, shot.view_box, shot.caption)
         if shot.attention is not None:
-            map_panel(axes[1], shot.attention.type[0], vmax, "layer-2 [CLS] attention: type", "black", shot.view)
-            map_panel(axes[2], shot.attention.color[0], vmax, "color", "black", shot.view)
+            map_panel(axes[1], shot.attention.type[0], scales.type, "layer-2 [CLS] attention: type", "black", shot.view)
+            map_panel(axes[2], shot.attention.color[0], scales.color, "color (its own scale)", "black", shot.view)
     fig.suptitle(shot.mission, fontsize=11)
 
 
@@ -108,9 +108,9 @@ def write_gif(shots: list[Shot], ends: list[int], path: Path, fps: float) -> Non
     fig = Figure(figsize=(8.4, 3.4) if with_attention else (3.4, 3.8), dpi=DPI)
     axes = fig.subplots(1, 3 if with_attention else 1, squeeze=False,
                         gridspec_kw={"left": 0.03, "right": 0.97, "bottom": 0.03, "top": 0.82, "wspace": 0.15})[0]
-    maps = [np.stack([s.attention.type, s.attention.color]) for s in shots if s.attention is not None]
-    vmax = max([float(m.max()) for m in maps] + [1e-12])  # one color scale for the whole animation
-    animation = FuncAnimation(fig, lambda k: draw_shot(fig, axes, shots[order[k]], vmax), frames=len(order),
+    # one scale per channel for the whole animation
+    scales = Scales.of([s.attention for s in shots]) if with_attention else None
+    animation = FuncAnimation(fig, lambda k: draw_shot(fig, axes, shots[order[k]], scales), frames=len(order),
                               repeat=False)
     with tempfile.TemporaryDirectory() as tmp:  # the writer wants a file name; the result is then moved in whole
         drawn = Path(tmp) / "animation.gif"

@@ -11,6 +11,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
+from matplotlib.transforms import ScaledTranslation
 
 from lambert_tutorial.agents import MODEL_NAMES, color_of, label_of
 from lambert_tutorial.config import SETTINGS
@@ -83,6 +84,7 @@ def _curve_panel(ax: Axes, runs: Mapping[str, list[Curve]] | None, band: float) 
     if not runs:
         _no_runs(ax)
         return
+    banded = False
     for model in _ordered_models(list(runs)):
         color = color_of(model)
         try:
@@ -95,13 +97,21 @@ def _curve_panel(ax: Axes, runs: Mapping[str, list[Curve]] | None, band: float) 
         (line,) = ax.plot(grid, mean, color=color, label=_seeds_label(model, len(runs[model])))
         ax.fill_between(grid, mean - band * std, mean + band * std, color=line.get_color(), alpha=0.25,
                         linewidth=0)
-    below(ax)
+        banded = True
+    if banded:  # what the shade is, in the legend: the seeds' spread, not an interval (the verdicts' are wider)
+        ax.fill_between([], [], [], color="0.5", alpha=0.25, linewidth=0, label=f"shade: mean ± {band:g}σ over seeds")
 
 
-def below(ax: Axes) -> None:
-    """The legend under the panel, outside it: inside, "best" still sits on some stretch of some curve (a start is
-    what a reader of these curves looks at first)."""
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=8, frameon=False)
+LEGEND_DROP_IN = 0.55  # how far under its axes a legend starts: below the tick labels and the x label
+
+
+def below(ax: Axes, **options) -> None:
+    """The legend under the panel, outside it and under its x label: inside, "best" still sits on some stretch of
+    some curve (a start is what a reader of these curves looks at first). The drop is in inches, so that it clears
+    the x label whatever the panel's height."""
+    drop = ScaledTranslation(0, -LEGEND_DROP_IN, ax.figure.dpi_scale_trans)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0), bbox_transform=ax.transAxes + drop, fontsize=8,
+              frameon=False, **options)
 
 
 def thousands(x: float, _pos: object = None) -> str:
@@ -116,14 +126,21 @@ def _chance_line(ax: Axes, level: float | None) -> None:
 
 
 def curve_panels(panels: Mapping[str, Mapping[str, list[Curve]] | None], band: float = 0.5,
-                 chance: Mapping[str, float] | None = None, ylabel: str = "return",
+                 chance: Mapping[str, float] | None = None, ylabel: str | None = "return",
                  ylim: tuple[float, float] | None = (0, 1), stamp_text: str | None = None,
-                 sharex: bool = False) -> Figure:
+                 sharex: bool = False, columns: int = 3) -> Figure:
     """One panel per entry of `panels` (title -> model -> one curve per seed) against env steps: a mean line and
-    a shaded mean ± band·σ over seeds per model; `chance[title]`, the random policy's level, dashed. `sharex`:
-    one x range for all, for panels a text compares."""
-    fig = Figure(figsize=(5 * len(panels), 4.8), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(panels), sharex=sharex))
+    a shaded mean ± band·σ over seeds per model, the legend saying so; `chance[title]`, the random policy's level,
+    dashed. `sharex`: one x range for all, for panels a text compares. At most `columns` panels a row (a figure
+    stays the width of a screen); more than one row shares one legend under the figure, when the panels hold the
+    same entries. `ylabel=None`: each panel's title is its y label (panels of different measures)."""
+    rows = -(-len(panels) // columns)
+    across = min(len(panels), columns)
+    fig = Figure(figsize=(5 * across, 4.8 if rows == 1 else 3.3 * rows + 0.9), layout="constrained")
+    grid = np.atleast_2d(fig.subplots(rows, across, sharex=sharex, squeeze=False))
+    axes = grid.ravel()
+    for ax in axes[len(panels):]:
+        ax.set_visible(False)
     for ax, (title, runs) in zip(axes, panels.items()):
         _chance_line(ax, (chance or {}).get(title))
         _curve_panel(ax, runs, band)
@@ -131,9 +148,18 @@ def curve_panels(panels: Mapping[str, Mapping[str, list[Curve]] | None], band: f
         ax.set_xlabel("env steps")
         ax.xaxis.set_major_formatter(FuncFormatter(thousands))
         ax.ticklabel_format(axis="y", useOffset=False)  # a loss near 0.69 reads as 0.69, not "+6.9e-1"
-        ax.set_ylabel(ylabel)
+        ax.set_ylabel(title if ylabel is None else ylabel)
         if ylim is not None:
             ax.set_ylim(*ylim)  # MiniGrid rewards lie in [0, 1]; a fixed axis keeps panels comparable
+    shown = axes[:len(panels)]
+    entries = [tuple(ax.get_legend_handles_labels()[1]) for ax in shown]
+    if rows > 1 and len(set(entries)) == 1:  # one legend for the figure, under it
+        handles, labels = shown[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9, frameon=False)
+    else:
+        for ax in shown:
+            if ax.get_legend_handles_labels()[1]:
+                below(ax)
     return stamp(fig, stamp_text)
 
 
@@ -168,7 +194,7 @@ def reward_per_mission(results: Mapping[str, list[Mapping[str, float]]], band: f
     results = {m: seeds for m, seeds in results.items() if seeds}
     phrases = [p for p in VERB_PHRASES if any(p in s for seeds in results.values() for s in seeds)]
     ax.set_ylim(0, 1)
-    ax.set_ylabel("reward")
+    ax.set_ylabel(f"reward: mean ± {band:g}σ over seeds")  # what the error bars are, not an interval
     if not phrases:
         _no_runs(ax)
         return stamp(fig, stamp_text)
