@@ -303,9 +303,9 @@ def cmd_explore(args: argparse.Namespace) -> int:
     """The live explorer alone (no notebook around it), served by Voila on 127.0.0.1 until Ctrl-C."""
     import tempfile
 
-    from lambert_tutorial.figures.explorer_app import serve, voila_command
+    from lambert_tutorial.figures.explorer_app import require_voila, serve
 
-    voila_command(Path("explorer.ipynb"), args.port)  # Voila missing: one line saying how to install it, before anything
+    require_voila()  # before anything is written
     with tempfile.TemporaryDirectory(prefix="lambert-explore-") as directory:
         return serve(args.runs, args.seed, args.env, args.port, Path(directory))
 

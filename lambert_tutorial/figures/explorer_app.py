@@ -26,10 +26,15 @@ def app_notebook(runs: Path, seed: int, env_id: str) -> nbformat.NotebookNode:
     return notebook
 
 
-def voila_command(notebook: Path, port: int) -> list[str]:
-    """Voila serving `notebook` on 127.0.0.1 only, without opening a browser."""
+def require_voila() -> None:
+    """RuntimeError in one line, saying how to install it, where Voila is missing."""
     if importlib.util.find_spec("voila") is None:
         raise RuntimeError("explore needs Voila: pip install -c constraints.txt -e '.[notebooks]'")
+
+
+def voila_command(notebook: Path, port: int) -> list[str]:
+    """Voila serving `notebook` on 127.0.0.1 only, without opening a browser."""
+    require_voila()
     return [sys.executable, "-m", "voila", str(notebook), "--no-browser", f"--port={port}", "--Voila.ip=127.0.0.1",
             "--theme=light"]
 
