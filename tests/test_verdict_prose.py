@@ -62,3 +62,30 @@ def test_no_bold_verdict_stands_without_its_tag(name):
 def test_the_readme_states_the_mask_loss_verdict_of_each_setting():
     keys = {key for key, root, *_ in tagged(PROSE["README.md"]) if root == "results/small"}
     assert {"mask-loss-scratch", "mask-loss-multitask", "mask-loss-transfer"} <= keys
+
+
+# the robustness measurement's figures in prose: `<!-- robustness failed MODEL in ROOT -->` before the bold
+# "k of n [low, high]" that `robustness` gives that model there, `<!-- robustness paired in ROOT,ROOT... -->` before
+# the bold discordant pairs and McNemar p of those directories together (scratch runs, docs/robustness.md)
+ROBUSTNESS_TAG = re.compile(r"<!--\s+robustness\s+(?:failed\s+(\S+)|paired)\s+in\s+(\S+)\s+-->")
+
+
+@functools.cache
+def failures(root: str):
+    from lambert_tutorial.analysis.robustness import outcomes
+
+    return outcomes(REPO / root, "scratch")
+
+
+@pytest.mark.parametrize("name", list(PROSE))
+def test_every_robustness_figure_in_prose_is_what_robustness_gives(name):
+    from lambert_tutorial.analysis.robustness import paired_test, rate
+
+    for tag in ROBUSTNESS_TAG.finditer(PROSE[name]):
+        bold = BOLD.search(PROSE[name], tag.end())
+        said = " ".join(bold[1].split())
+        model, roots = tag[1], tag[2].split(",")
+        if model:
+            assert said == rate(failures(roots[0])[model]), f"{name}: {model} in {roots[0]} says {said!r}"
+        else:
+            assert said == paired_test({r: failures(r) for r in roots}), f"{name}: pairs in {roots} say {said!r}"

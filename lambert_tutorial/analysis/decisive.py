@@ -1,6 +1,8 @@
-"""The decisive experiment's two rules, as docs/decisive.md fixed them before its first run: the pilot's pick of
-tasks, read from the level of its one pair, and the primary endpoint, the paired difference of lamBERT and w/o ML
-over 600–800k multitask steps with its t interval and its exact sign-flip check."""
+"""The decisive experiment's rules and endpoints, as docs/decisive.md fixed them before its first run: the pilot's
+pick of tasks, read from the level of its one pair; the primary endpoint, the paired difference of lamBERT and w/o
+ML over 600–800k multitask steps with its t interval and its exact sign-flip check; the secondaries (the last 20%,
+the step the reading probe first reaches 0.5 on each task, transfer's first and last 20%), each over the pairs
+that have it."""
 
 from __future__ import annotations
 
@@ -11,12 +13,14 @@ import numpy as np
 
 from lambert_tutorial import intervals, windows
 from lambert_tutorial.analysis.claims import LAMBERTS, mean_in
-from lambert_tutorial.analysis.curves import seed_dirs
+from lambert_tutorial.analysis.curves import gap_curve, seed_dirs
+from lambert_tutorial.envs import task_name
 from lambert_tutorial.runs.directory import RunDir
 
 TOO_EASY = 0.9  # both models above this over the window: the tasks leave no room, switch to "harder"
 TOO_HARD = 0.4  # both below: switch to "easier"
 PILOT_SEED = 0
+READS_AT = 0.5  # a secondary endpoint: the first step the reading probe's gap on a task reaches it
 
 
 def _past_the_window(run: RunDir) -> bool:
@@ -44,25 +48,141 @@ def pilot_pick(levels: dict[str, float]) -> str:
 
 @dataclass(frozen=True)
 class Endpoint:
+    """One endpoint over the pairs that have it: lamBERT and w/o ML of each seed, their paired difference, its t
+    interval, the exact sign-flip p and the difference the pairs could detect."""
+
+    name: str
     seeds: list[int]
-    differences: list[float]  # lamBERT minus w/o ML, per seed
-    interval: tuple[float, float]  # the paired t's 95%
-    sign_flip_p: float  # the exact two-sided sign-flip test
-    detectable: float  # the smallest difference the pairs find with 80% power
+    lambert: list[float]
+    noml: list[float]
+    unit: str = "return"  # or "steps": fewer is better
+    left_out: str = ""  # the pairs that do not have it, and why
+
+    @property
+    def differences(self) -> list[float]:
+        return [a - b for a, b in zip(self.lambert, self.noml)]
 
     @property
     def mean(self) -> float:
         return float(np.mean(self.differences))
 
+    @property
+    def interval(self) -> tuple[float, float]:
+        """The paired t's 95%."""
+        return intervals.seed_interval(self.lambert, self.noml, paired=True)
+
+    @property
+    def sign_flip_p(self) -> float:
+        return intervals.sign_flip_p(self.differences)
+
+    @property
+    def detectable(self) -> float:
+        """The smallest difference a two-sided paired t at 5% finds with 80% power at these pairs' spread."""
+        return intervals.detectable_difference(self.lambert, self.noml, paired=True)
+
+    def show(self, value: float, signed: bool = False) -> str:
+        if self.unit == "steps":
+            return f"{value:+,.0f}" if signed else f"{value:,.0f}"
+        return f"{value:+.3f}" if signed else f"{value:.3f}"
+
+    @property
+    def verdict_text(self) -> str:
+        """'lamBERT ahead by Y [a, b]' / 'behind by' ('earlier' / 'later' for steps) where the interval excludes 0,
+        else 'level (no difference ≥ X detectable)'."""
+        if len(self.seeds) < 2:
+            return f"{len(self.seeds)} pair: no interval yet"
+        low, high = self.interval
+        if low <= 0 <= high:
+            detectable = self.detectable  # nan where the differences have no spread to size it by
+            return "level" if np.isnan(detectable) else f"level (no difference ≥ {self.show(detectable)} detectable)"
+        words = ("ahead", "behind") if self.unit == "return" else ("later", "earlier")
+        return (f"lamBERT {words[0] if low > 0 else words[1]} by {self.show(abs(self.mean))} "
+                f"[{self.show(low, True)}, {self.show(high, True)}]")
+
+
+def _pairs(root: Path, setting: str, ready) -> list[int]:
+    """The seeds whose lamBERT and w/o ML runs of `setting` both satisfy `ready(run)`."""
+    return sorted(run.seed for run in seed_dirs(root, setting).get("lambert", [])
+                  if all(ready(RunDir.of(root, setting, m, run.seed)) for m in LAMBERTS))
+
+
+def window_endpoint(root: Path, setting: str, window: windows.Window, name: str, ready) -> Endpoint:
+    """The mean return over `window` of every pair that is `ready`."""
+    seeds = _pairs(root, setting, ready)
+    lam, noml = ([mean_in(RunDir.of(root, setting, m, s).path, window) for s in seeds] for m in LAMBERTS)
+    return Endpoint(name, seeds, lam, noml)
+
+
+def paper_window_endpoint(root: Path) -> Endpoint:
+    """The mean multitask return over 600–800k steps of every pair whose two runs have logged past the window."""
+    return window_endpoint(root, "multitask", windows.PAPER, "multitask: mean return over 600–800k steps (primary)",
+                           _past_the_window)
+
 
 def primary_endpoint(root: Path) -> Endpoint | None:
     """The paired differences over 600–800k steps of every pair whose two runs have logged past the window (the
     others still training); None before two pairs have."""
-    seeds = sorted(run.seed for run in seed_dirs(root, "multitask").get("lambert", [])
-                   if all(_past_the_window(RunDir.of(root, "multitask", m, run.seed)) for m in LAMBERTS))
-    if len(seeds) < 2:
-        return None
-    lam, noml = ([mean_in(RunDir.of(root, "multitask", m, s).path, windows.PAPER) for s in seeds] for m in LAMBERTS)
-    differences = [a - b for a, b in zip(lam, noml)]
-    return Endpoint(seeds, differences, intervals.seed_interval(lam, noml, paired=True),
-                    intervals.sign_flip_p(differences), intervals.detectable_difference(lam, noml, paired=True))
+    found = paper_window_endpoint(root)
+    return found if len(found.seeds) >= 2 else None
+
+
+def first_gap_step(run: RunDir, task: str, level: float = READS_AT) -> float | None:
+    """The first logged step at which the reading probe's gap on `task` reaches `level`; None if it never does."""
+    steps, gap = gap_curve(run.path, task)
+    reached = np.flatnonzero(gap >= level)
+    return float(steps[reached[0]]) if len(reached) else None
+
+
+def reading_endpoint(root: Path, task: str) -> Endpoint:
+    """The step the probe's gap on `task` first reaches 0.5, over the finished pairs where both runs reached it;
+    the pairs where one did not are left out, and counted."""
+    seeds, lam, noml, never = [], [], [], {m: 0 for m in LAMBERTS}
+    for seed in _pairs(root, "multitask", RunDir.curve_is_complete):
+        steps = {m: first_gap_step(RunDir.of(root, "multitask", m, seed), task) for m in LAMBERTS}
+        for m, step in steps.items():
+            never[m] += step is None
+        if None not in steps.values():
+            seeds.append(seed)
+            lam.append(steps["lambert"])
+            noml.append(steps["lambert-noml"])
+    left_out = f"never reached: lamBERT {never['lambert']}, w/o ML {never['lambert-noml']}" if any(never.values()) else ""
+    return Endpoint(f"multitask: first step the probe's gap on {task} reaches {READS_AT}", seeds, lam, noml,
+                    "steps", left_out)
+
+
+def endpoints(root: Path) -> list[Endpoint]:
+    """Every endpoint docs/decisive.md names, over the pairs that have it: the primary, then the secondaries."""
+    multitask = seed_dirs(root, "multitask").get("lambert", [])
+    if not multitask:
+        return []
+    budget = multitask[0].config().total_steps
+    found = [paper_window_endpoint(root),
+             window_endpoint(root, "multitask", windows.last(budget), "multitask: mean return over the last 20%",
+                             RunDir.curve_is_complete)]
+    found += [reading_endpoint(root, task_name(env_id)) for env_id in multitask[0].config().env_ids]
+    transfer = seed_dirs(root, "transfer").get("lambert", [])
+    if transfer:
+        budget = transfer[0].config().total_steps
+        found += [window_endpoint(root, "transfer", window(budget), f"transfer: mean return over {window(budget).name}",
+                                  RunDir.curve_is_complete) for window in (windows.first, windows.last)]
+    return found
+
+
+def report(root: Path) -> list[str]:
+    """Markdown: one row per endpoint, each model's mean over its pairs, the paired difference with its 95% t
+    interval, the exact sign-flip p and the verdict."""
+    lines = ["| endpoint | pairs | lamBERT | w/o ML | lamBERT − w/o ML, paired 95% | sign-flip p | verdict |",
+             "|---|---|---|---|---|---|---|"]
+    for e in endpoints(root):
+        if not e.seeds:
+            lines.append(f"| {e.name} | 0 |  |  |  |  | no pair yet{f'; {e.left_out}' if e.left_out else ''} |")
+            continue
+        difference = e.show(e.mean, True)
+        if len(e.seeds) >= 2:
+            low, high = e.interval
+            difference += f" [{e.show(low, True)}, {e.show(high, True)}]"
+        p = f"{e.sign_flip_p:.2g}" if len(e.seeds) >= 2 else ""
+        verdict = e.verdict_text + (f"; {e.left_out}" if e.left_out else "")
+        lines.append(f"| {e.name} | {len(e.seeds)} | {e.show(float(np.mean(e.lambert)))} | "
+                     f"{e.show(float(np.mean(e.noml)))} | {difference} | {p} | {verdict} |")
+    return lines

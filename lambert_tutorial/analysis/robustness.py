@@ -83,6 +83,15 @@ def mcnemar(first: list[Outcome], second: list[Outcome]) -> tuple[int, int, floa
     return only_first, only_second, mcnemar_p(only_first, only_second)
 
 
+def paired_test(groups: dict[str, dict[str, list[Outcome]]]) -> str:
+    """lamBERT against w/o ML over the seed pairs of every group together: the discordant pairs and the exact
+    McNemar p, as the table and the prose about it say them."""
+    tests = [mcnemar(found[PAIR[0]], found[PAIR[1]]) for found in groups.values()]
+    only_lambert, only_noml = sum(t[0] for t in tests), sum(t[1] for t in tests)
+    return (f"only lamBERT failed {only_lambert}, only w/o ML {only_noml}; "
+            f"McNemar p = {mcnemar_p(only_lambert, only_noml):.2g}")
+
+
 def mcnemar_p(only_first: int, only_second: int) -> float:
     """The exact two-sided McNemar p: a binomial test of the discordant pairs against one half."""
     discordant = only_first + only_second
@@ -119,17 +128,13 @@ def failure_table(groups: dict[str, dict[str, list[Outcome]]]) -> list[str]:
             pooled[model] += runs
             test = ""
             if model == PAIR[1] and all(found.get(m) for m in PAIR):
-                only_lambert, only_noml, p = mcnemar(found[PAIR[0]], found[PAIR[1]])
-                test = f"paired by seed: only lamBERT failed {only_lambert}, only w/o ML {only_noml}; McNemar p = {p:.2g}"
+                test = f"paired by seed: {paired_test({name: found})}"
             lines.append(_row(name, model, runs, test))
     if len(groups) > 1 and all(pooled.values()):
         paired = all({o.seed for o in found.get(PAIR[0], [])} == {o.seed for o in found.get(PAIR[1], [])}
                      for found in groups.values())
         if paired:  # every run has its pair: the discordant pairs of every group together
-            tests = [mcnemar(found[PAIR[0]], found[PAIR[1]]) for found in groups.values()]
-            only_lambert, only_noml = sum(t[0] for t in tests), sum(t[1] for t in tests)
-            p = mcnemar_p(only_lambert, only_noml)
-            pooled_test = f"paired: only lamBERT failed {only_lambert}, only w/o ML {only_noml}; McNemar p = {p:.2g}"
+            pooled_test = f"paired: {paired_test(groups)}"
         else:
             pooled_test = f"not all paired: Fisher p = {fisher(*(pooled[m] for m in PAIR)):.2g}"
         for model in PAIR:

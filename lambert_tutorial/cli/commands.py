@@ -203,6 +203,24 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_decisive(args: argparse.Namespace) -> int:
+    from lambert_tutorial.analysis.decisive import pilot_levels, pilot_pick, report
+    from lambert_tutorial.analysis.robustness import failure_table, outcomes
+
+    levels = pilot_levels(args.runs)
+    if levels is None:
+        print("pilot: pair 0 has not logged past 800k steps yet")
+    else:
+        shown = ", ".join(f"{MODELS[m].label} {v:.3f}" for m, v in levels.items())
+        print(f"pilot (pair 0, mean return over 600–800k steps): {shown} -> tasks {pilot_pick(levels)!r}")
+    print("\n".join(report(args.runs)))
+    health = outcomes(args.runs, "multitask")
+    if any(health.values()):
+        print("\nhealth of the finished multitask runs (collapsed, or not reading a task at the end):")
+        print("\n".join(failure_table({str(args.runs): health})))
+    return 0
+
+
 def _cells(line: str) -> list[str]:
     return [cell.strip() for cell in line.strip().strip("|").split("|")]
 

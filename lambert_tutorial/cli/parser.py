@@ -13,7 +13,7 @@ from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli.args import (Parser, add_common, command, env_id, existing_dir, gif_file,
                                        non_negative_float, non_negative_int, positive_int, run_dir, writable_dir)
 from lambert_tutorial.cli.commands import (DEMO_RUN, EVAL_EPISODES, FORMATS, QUICK_EVAL_EPISODES, SHIPPED_SWEEP, cmd_bench,
-                                           cmd_claims, cmd_compare, cmd_demo, cmd_evaluate, cmd_explore, cmd_export_explorer, cmd_robustness, cmd_figures, cmd_health, cmd_reproduce,
+                                           cmd_claims, cmd_compare, cmd_decisive, cmd_demo, cmd_evaluate, cmd_explore, cmd_export_explorer, cmd_robustness, cmd_figures, cmd_health, cmd_reproduce,
                                            cmd_summarize, cmd_tables, cmd_train, cmd_tune,
                                            cmd_visualize)
 from lambert_tutorial.config import PRESETS, SETTINGS
@@ -148,6 +148,13 @@ def build_parser() -> argparse.ArgumentParser:
                 cmd_robustness)
     p.add_argument("--runs", nargs="+", type=existing_dir, required=True, help="sweep directories, one group each")
     p.add_argument("--setting", choices=SETTINGS, default="scratch", help="the setting whose runs are counted")
+
+    p = command(commands, "decisive", "the decisive experiment (docs/decisive.md): the pilot's pick, then lamBERT "
+                "against w/o ML paired by seed on every endpoint over the pairs that have it (paired t, exact "
+                "sign-flip p, verdict), and the runs' health", "lambert-tutorial decisive --runs results/decisive",
+                cmd_decisive)
+    p.add_argument("--runs", type=existing_dir, default=Path("results/decisive"),
+                   help="the experiment's directory (default: results/decisive)")
 
     p = command(commands, "bench", "throughput: update, inference, training, jobs; side by side with torch-ac",
                 "lambert-tutorial bench --preset small --updates 2 --repeats 5 --rounds 3", cmd_bench)
