@@ -53,3 +53,16 @@ def test_paired_and_pooled_tests_count_the_discordant_pairs(tmp_path):
     assert "only lamBERT failed 0, only w/o ML 7; McNemar p = 0.016" in table[-1]  # 2 x 0.5^7
     del groups["b"]["lambert"][0]  # one run without its pair: the pooled test is Fisher's
     assert "not all paired: Fisher p = " in robustness.failure_table(groups)[-1]
+
+
+def test_the_health_table_gives_each_models_median_and_range_at_the_last_update(tmp_path):
+    for seed, (spread, norm) in enumerate([(0.5, 10.0), (0.7, 14.0), (0.6, 30.0)]):
+        run = fake_run(tmp_path, "lambert", seed)
+        rows = run.log_file.read_text().splitlines()
+        rows[0] += ",repr_spread,max_sublayer_norm"
+        rows[1:] = [f"{r},0.1,1.0" for r in rows[1:-1]] + [f"{rows[-1]},{spread},{norm}"]  # only the last row counts
+        run.log_file.write_text("\n".join(rows) + "\n")
+    fake_run(tmp_path, "lambert-noml", 0)  # a log without these columns
+    table = robustness.health_table({"a": robustness.outcomes(tmp_path, "scratch")})
+    assert table[2] == "| a | lamBERT (prop.) | 3 | 6.0e-01 [5.0e-01, 7.0e-01] | 14.0 [10.0, 30.0] |"
+    assert table[3] == "| a | lamBERT (w/o ML) | 1 | — | — |"

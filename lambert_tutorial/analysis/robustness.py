@@ -22,6 +22,9 @@ from lambert_tutorial.runs.directory import RunDir
 READING_GAP = 0.2  # below it on a task, at the end, a run does not read that task
 LAST_HEALTH_ROWS = 5  # the rule `tune` uses: a collapse on any of the last 5 logged updates
 LAST_PROBES = 2
+# what the runs' health says of how a run fails (described, not part of the rule): the spread of the features the
+# heads read, and the largest sublayer output, at the last update
+END_HEALTH = ("repr_spread", "max_sublayer_norm")
 PAIR = ("lambert", "lambert-noml")
 
 
@@ -32,6 +35,7 @@ class Outcome:
     collapsed: bool
     gaps: dict[str, float]  # task -> the mean gap of its last probes
     collapse_from: str  # "log": its last logged updates; "final network": a rollout of it (a log without health)
+    end: dict[str, float]  # END_HEALTH at its last logged update (nan in a log without health columns)
 
     @property
     def reads(self) -> bool:
@@ -64,7 +68,8 @@ def outcome(run: RunDir) -> Outcome:
         _, gap = gap_curve(run.path, task)
         if len(gap):
             gaps[task] = float(np.mean(gap[-LAST_PROBES:]))
-    return Outcome(run.path, run.seed, collapsed, gaps, source)
+    last = run.log_numbers()[-1]
+    return Outcome(run.path, run.seed, collapsed, gaps, source, {k: last.get(k, math.nan) for k in END_HEALTH})
 
 
 def outcomes(root: Path, setting: str) -> dict[str, list[Outcome]]:
@@ -139,4 +144,22 @@ def failure_table(groups: dict[str, dict[str, list[Outcome]]]) -> list[str]:
             pooled_test = f"not all paired: Fisher p = {fisher(*(pooled[m] for m in PAIR)):.2g}"
         for model in PAIR:
             lines.append(_row("all of them", model, pooled[model], pooled_test if model == PAIR[1] else ""))
+    return lines
+
+
+def health_table(groups: dict[str, dict[str, list[Outcome]]]) -> list[str]:
+    """Markdown: per group and model, the median [min, max] over its runs of the heads' feature spread and of the
+    largest sublayer output at the last update: how the failures look inside the network (described, not tested)."""
+    lines = ["| runs | model | runs | feature spread (`repr_spread`) at the end, median [min, max] | largest "
+             "sublayer norm at the end, median [min, max] |", "|---|---|---|---|---|"]
+    for name, found in groups.items():
+        for model in PAIR:
+            runs = found.get(model, [])
+            cells = []
+            for key, spec in zip(END_HEALTH, (".1e", ".1f")):
+                values = np.array([o.end[key] for o in runs], dtype=float)
+                values = values[~np.isnan(values)]
+                cells.append(f"{np.median(values):{spec}} [{values.min():{spec}}, {values.max():{spec}}]"
+                             if len(values) else "—")
+            lines.append(f"| {name} | {MODELS[model].label} | {len(runs)} | {cells[0]} | {cells[1]} |")
     return lines
