@@ -3,6 +3,7 @@ task at the end; the counts, their intervals and the exact paired and unpaired t
 
 import csv
 
+import numpy as np
 import pytest
 
 from lambert_tutorial.analysis import robustness
@@ -66,3 +67,32 @@ def test_the_health_table_gives_each_models_median_and_range_at_the_last_update(
     table = robustness.health_table({"a": robustness.outcomes(tmp_path, "scratch")})
     assert table[2] == "| a | lamBERT (prop.) | 3 | 6.0e-01 [5.0e-01, 7.0e-01] | 14.0 [10.0, 30.0] |"
     assert table[3] == "| a | lamBERT (w/o ML) | 1 | — | — |"
+
+
+# --- the count's statistics keep their promise at ten pairs (exact sums over the binomial, not simulations) ---
+def test_the_clopper_pearson_interval_covers_the_true_rate_at_least_95_percent_of_the_time_at_n_10():
+    from scipy import stats
+
+    from lambert_tutorial.intervals import rate_interval
+
+    bounds = [rate_interval(k / 10, 10) for k in range(11)]
+    for q in np.linspace(0.01, 0.99, 99):
+        coverage = sum(stats.binom.pmf(k, 10, q) for k, (low, high) in enumerate(bounds) if low <= q <= high)
+        assert coverage >= 0.95 - 1e-9, q
+
+
+def test_the_exact_mcnemar_test_calls_noise_a_difference_at_most_one_time_in_twenty_over_ten_pairs():
+    from scipy import stats
+
+    for discordant_rate in (0.1, 0.3, 0.5, 0.8, 1.0):  # how often a pair's two runs differ, the same both ways
+        size = sum(stats.binom.pmf(m, 10, discordant_rate) * stats.binom.pmf(k, m, 0.5)
+                   for m in range(11) for k in range(m + 1) if robustness.mcnemar_p(k, m - k) < 0.05)
+        assert size <= 0.05, discordant_rate
+
+
+def test_the_detectable_failure_rate_is_found_four_times_in_five():
+    q = robustness.detectable_failure_rate(10)
+    assert 0.6 < q < 0.75 and np.isnan(robustness.detectable_failure_rate(5))  # 5 pairs: p = 0.0625 at best
+    rng = np.random.default_rng(0)
+    found = np.mean([robustness.mcnemar_p(0, int(rng.binomial(10, q))) < 0.05 for _ in range(4000)])
+    assert found == pytest.approx(0.8, abs=0.02)

@@ -89,3 +89,15 @@ def test_every_robustness_figure_in_prose_is_what_robustness_gives(name):
             assert said == rate(failures(roots[0])[model]), f"{name}: {model} in {roots[0]} says {said!r}"
         else:
             assert said == paired_test({r: failures(r) for r in roots}), f"{name}: pairs in {roots} say {said!r}"
+
+
+DETECTABLE_TAG = re.compile(r"<!--\s+robustness\s+detectable\s+over\s+(\d+)\s+pairs\s+-->")
+
+
+@pytest.mark.parametrize("name", list(PROSE))
+def test_every_detectable_failure_rate_in_prose_is_what_the_exact_test_gives(name):
+    from lambert_tutorial.analysis.robustness import detectable_failure_rate
+
+    for tag in DETECTABLE_TAG.finditer(PROSE[name]):
+        said = BOLD.search(PROSE[name], tag.end())[1]
+        assert said == f"{detectable_failure_rate(int(tag[1])):.2f}", f"{name}: over {tag[1]} pairs says {said!r}"

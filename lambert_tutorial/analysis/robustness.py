@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy import stats
+from scipy import optimize, stats
 
 from lambert_tutorial.agents import MODELS
 from lambert_tutorial.analysis.curves import gap_curve, seed_dirs
 from lambert_tutorial.health import is_collapsed
-from lambert_tutorial.intervals import rate_interval
+from lambert_tutorial.intervals import POWER, rate_interval
 from lambert_tutorial.runs.directory import RunDir
 
 READING_GAP = 0.2  # below it on a task, at the end, a run does not read that task
@@ -26,6 +26,7 @@ LAST_PROBES = 2
 # heads read, and the largest sublayer output, at the last update
 END_HEALTH = ("repr_spread", "max_sublayer_norm")
 PAIR = ("lambert", "lambert-noml")
+ALPHA = 0.05
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,18 @@ def mcnemar_p(only_first: int, only_second: int) -> float:
     """The exact two-sided McNemar p: a binomial test of the discordant pairs against one half."""
     discordant = only_first + only_second
     return float(stats.binomtest(only_first, discordant, 0.5).pvalue) if discordant else 1.0
+
+
+def detectable_failure_rate(pairs: int, power: float = POWER) -> float:
+    """The smallest failure rate q that the exact McNemar test at 5% tells, with `power`, from a model that never
+    fails, over `pairs` seed pairs whose runs fail independently: what a "level" count could have seen. Every
+    failure of the weaker model is then a discordant pair, so the test rejects when they number at least the
+    fewest that all-one-way discordant pairs need."""
+    needed = next((k for k in range(1, pairs + 1) if mcnemar_p(0, k) < ALPHA), None)
+    if needed is None:
+        return math.nan  # too few pairs for any count to be significant
+    found = lambda q: float(stats.binom.sf(needed - 1, pairs, q)) - power
+    return float(optimize.brentq(found, 1e-9, 1.0)) if found(1.0) > 0 else math.nan
 
 
 def fisher(first: list[Outcome], second: list[Outcome]) -> float:
