@@ -416,3 +416,14 @@ def test_train_says_what_it_trains_when_the_steps_are_not_whole_updates(tmp_path
     args = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
     assert main(args + ["--steps", "100"]) == 0  # the quick preset's updates are 64 steps
     assert "100 env steps are not a whole number of updates of 64: training 128 (2 updates)" in capsys.readouterr().out
+
+
+def test_a_reader_that_goes_away_stops_a_command_quietly(monkeypatch, capsys, tmp_path):
+    import lambert_tutorial.cli.parser as parser_module
+
+    def the_reader_closed(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(parser_module, "cmd_decisive", the_reader_closed)
+    assert main(["decisive", "--runs", str(tmp_path)]) == 1
+    assert capsys.readouterr().err == ""  # not "error: [Errno 32] Broken pipe"

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -219,6 +221,10 @@ def main(argv: list[str] | None = None) -> int:
     args.command_line = " ".join(["lambert-tutorial", *map(shlex.quote, argv)])  # recorded in history.json
     try:
         return args.func(args)
+    except BrokenPipeError:  # the reader went away (`| head`): stop quietly, as other command-line tools do
+        with contextlib.suppress(OSError, ValueError):  # and keep Python's flush at exit from failing again
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except (ValueError, OSError, RuntimeError) as e:  # a request that cannot be met: one line, like a bad value
         print(f"lambert-tutorial {args.command}: error: {e}", file=sys.stderr)
         return 2
