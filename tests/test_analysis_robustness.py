@@ -52,6 +52,11 @@ def test_paired_and_pooled_tests_count_the_discordant_pairs(tmp_path):
     table = robustness.failure_table(groups)
     assert "| a | lamBERT (w/o ML) | 6 | 0 | 4 | 4 of 6 [0.22, 0.96] |" in table[3]
     assert "only lamBERT failed 0, only w/o ML 7; McNemar p = 0.016" in table[-1]  # 2 x 0.5^7
+    collapses = robustness.failure_table(groups, "collapsed")  # none collapsed: the failures were all not reading
+    assert "| a | lamBERT (w/o ML) | 6 | 0 | 4 | 0 of 6 [0.00, 0.46] |" in collapses[3]
+    assert "only lamBERT collapsed 0, only w/o ML 0; McNemar p = 1" in collapses[-1]
+    with pytest.raises(ValueError, match="'reads'"):
+        robustness.failure_table(groups, "reads")
     del groups["b"]["lambert"][0]  # one run without its pair: the pooled test is Fisher's
     assert "not all paired: Fisher p = " in robustness.failure_table(groups)[-1]
 

@@ -166,12 +166,14 @@ def test_the_decisive_tasks_are_what_the_pilot_rule_picked_on_the_shipped_pilot(
     assert pilot.env_ids == DECISIVE_CANDIDATES[DECISIVE_TASKS] == decisive().env_ids
 
 
-def test_the_robustness_pages_table_is_what_robustness_prints_for_the_runs_it_names():
-    from lambert_tutorial.analysis.robustness import failure_table, outcomes
+def test_the_robustness_pages_tables_are_what_robustness_prints_for_the_runs_they_name():
+    from lambert_tutorial.analysis.robustness import failure_table, health_table, outcomes
 
     page = (REPO / "docs" / "robustness.md").read_text()
     shown = page.split("<!-- robustness: scratch -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
     names = dict.fromkeys(line.split(" | ")[0].lstrip("| ") for line in shown[2:])  # the first column, in order
     roots = [name for name in names if name != "all of them"]
     assert roots == [f"results/robustness/lr{lr}" for lr in ("0.0003", "0.001", "0.002")]
-    assert shown == failure_table({root: outcomes(REPO / root, "scratch") for root in roots})
+    groups = {root: outcomes(REPO / root, "scratch") for root in roots}
+    assert shown == failure_table(groups)
+    assert page.split("<!-- robustness: inside -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == health_table(groups)

@@ -65,9 +65,10 @@ def test_the_readme_states_the_mask_loss_verdict_of_each_setting():
 
 
 # the robustness measurement's figures in prose: `<!-- robustness failed MODEL in ROOT -->` before the bold
-# "k of n [low, high]" that `robustness` gives that model there, `<!-- robustness paired in ROOT,ROOT... -->` before
-# the bold discordant pairs and McNemar p of those directories together (scratch runs, docs/robustness.md)
-ROBUSTNESS_TAG = re.compile(r"<!--\s+robustness\s+(?:failed\s+(\S+)|paired)\s+in\s+(\S+)\s+-->")
+# "k of n [low, high]" that `robustness` gives that model there, `<!-- robustness failed in ROOT,ROOT... -->` before
+# the bold discordant pairs and McNemar p of those directories together ("collapsed" for collapse alone; scratch
+# runs, docs/robustness.md)
+ROBUSTNESS_TAG = re.compile(r"<!--\s+robustness\s+(failed|collapsed)\s+(?:(\S+)\s+)?in\s+(\S+)\s+-->")
 
 
 @functools.cache
@@ -84,11 +85,11 @@ def test_every_robustness_figure_in_prose_is_what_robustness_gives(name):
     for tag in ROBUSTNESS_TAG.finditer(PROSE[name]):
         bold = BOLD.search(PROSE[name], tag.end())
         said = " ".join(bold[1].split())
-        model, roots = tag[1], tag[2].split(",")
+        counted, model, roots = tag[1], tag[2], tag[3].split(",")
         if model:
-            assert said == rate(failures(roots[0])[model]), f"{name}: {model} in {roots[0]} says {said!r}"
+            assert said == rate(failures(roots[0])[model], counted), f"{name}: {model} in {roots[0]} says {said!r}"
         else:
-            assert said == paired_test({r: failures(r) for r in roots}), f"{name}: pairs in {roots} say {said!r}"
+            assert said == paired_test({r: failures(r) for r in roots}, counted), f"{name}: {roots} say {said!r}"
 
 
 DETECTABLE_TAG = re.compile(r"<!--\s+robustness\s+detectable\s+over\s+(\d+)\s+pairs\s+-->")

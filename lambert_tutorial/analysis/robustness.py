@@ -26,6 +26,7 @@ LAST_PROBES = 2
 # heads read, and the largest sublayer output, at the last update
 END_HEALTH = ("repr_spread", "max_sublayer_norm")
 PAIR = ("lambert", "lambert-noml")
+COUNTED = ("failed", "collapsed")  # what a count counts: the design's failure, or collapse alone (the follow-up)
 ALPHA = 0.05
 
 
@@ -79,22 +80,22 @@ def outcomes(root: Path, setting: str) -> dict[str, list[Outcome]]:
             for model, dirs in seed_dirs(root, setting).items() if model in PAIR}
 
 
-def mcnemar(first: list[Outcome], second: list[Outcome]) -> tuple[int, int, float]:
+def mcnemar(first: list[Outcome], second: list[Outcome], counted: str = "failed") -> tuple[int, int, float]:
     """(pairs where only the first failed, where only the second did, the exact two-sided McNemar p) over the
-    seeds both have."""
-    a, b = ({o.seed: o.failed for o in runs} for runs in (first, second))
+    seeds both have; `counted`: "failed" (the design's outcome) or "collapsed" (the follow-up's)."""
+    a, b = ({o.seed: getattr(o, counted) for o in runs} for runs in (first, second))
     shared = sorted(set(a) & set(b))
     only_first = sum(a[s] and not b[s] for s in shared)
     only_second = sum(b[s] and not a[s] for s in shared)
     return only_first, only_second, mcnemar_p(only_first, only_second)
 
 
-def paired_test(groups: dict[str, dict[str, list[Outcome]]]) -> str:
+def paired_test(groups: dict[str, dict[str, list[Outcome]]], counted: str = "failed") -> str:
     """lamBERT against w/o ML over the seed pairs of every group together: the discordant pairs and the exact
     McNemar p, as the table and the prose about it say them."""
-    tests = [mcnemar(found[PAIR[0]], found[PAIR[1]]) for found in groups.values()]
+    tests = [mcnemar(found[PAIR[0]], found[PAIR[1]], counted) for found in groups.values()]
     only_lambert, only_noml = sum(t[0] for t in tests), sum(t[1] for t in tests)
-    return (f"only lamBERT failed {only_lambert}, only w/o ML {only_noml}; "
+    return (f"only lamBERT {counted} {only_lambert}, only w/o ML {only_noml}; "
             f"McNemar p = {mcnemar_p(only_lambert, only_noml):.2g}")
 
 
@@ -116,28 +117,32 @@ def detectable_failure_rate(pairs: int, power: float = POWER) -> float:
     return float(optimize.brentq(found, 1e-9, 1.0)) if found(1.0) > 0 else math.nan
 
 
-def fisher(first: list[Outcome], second: list[Outcome]) -> float:
+def fisher(first: list[Outcome], second: list[Outcome], counted: str = "failed") -> float:
     """Fisher's exact two-sided p of the two failure counts, for runs that are not all paired."""
-    k1, k2 = sum(o.failed for o in first), sum(o.failed for o in second)
+    k1, k2 = (sum(getattr(o, counted) for o in runs) for runs in (first, second))
     return float(stats.fisher_exact([[k1, len(first) - k1], [k2, len(second) - k2]])[1])
 
 
-def rate(runs: list[Outcome]) -> str:
-    k, n = sum(o.failed for o in runs), len(runs)
+def rate(runs: list[Outcome], counted: str = "failed") -> str:
+    """'k of n [low, high]': the runs that failed (or collapsed) with the 95% Clopper-Pearson interval."""
+    k, n = sum(getattr(o, counted) for o in runs), len(runs)
     low, high = rate_interval(k / n, n) if n else (math.nan, math.nan)
     return f"{k} of {n} [{low:.2f}, {high:.2f}]"
 
 
-def _row(name: str, model: str, runs: list[Outcome], test: str) -> str:
+def _row(name: str, model: str, runs: list[Outcome], test: str, counted: str) -> str:
     return (f"| {name} | {MODELS[model].label} | {len(runs)} | {sum(o.collapsed for o in runs)} | "
-            f"{sum(not o.reads for o in runs)} | {rate(runs) if runs else '—'} | {test} |")
+            f"{sum(not o.reads for o in runs)} | {rate(runs, counted) if runs else '—'} | {test} |")
 
 
-def failure_table(groups: dict[str, dict[str, list[Outcome]]]) -> list[str]:
+def failure_table(groups: dict[str, dict[str, list[Outcome]]], counted: str = "failed") -> list[str]:
     """Markdown: per group (a sweep directory) and model, the runs that collapsed, that do not read, and the
     failure rate with its 95% Clopper-Pearson interval; per group the paired McNemar test; then all groups pooled,
-    by McNemar over every pair where every run has its pair, else by Fisher's exact test."""
-    lines = ["| runs | model | runs | collapsed | not reading | failed, 95% interval | lamBERT against w/o ML |",
+    by McNemar over every pair where every run has its pair, else by Fisher's exact test. `counted`: the outcome
+    the rate and the tests count, "failed" (collapsed or not reading, the design's) or "collapsed" alone."""
+    if counted not in COUNTED:
+        raise ValueError(f"counted must be one of {COUNTED}, not {counted!r}")
+    lines = [f"| runs | model | runs | collapsed | not reading | {counted}, 95% interval | lamBERT against w/o ML |",
              "|---|---|---|---|---|---|---|"]
     pooled: dict[str, list[Outcome]] = {m: [] for m in PAIR}
     for name, found in groups.items():
@@ -146,17 +151,17 @@ def failure_table(groups: dict[str, dict[str, list[Outcome]]]) -> list[str]:
             pooled[model] += runs
             test = ""
             if model == PAIR[1] and all(found.get(m) for m in PAIR):
-                test = f"paired by seed: {paired_test({name: found})}"
-            lines.append(_row(name, model, runs, test))
+                test = f"paired by seed: {paired_test({name: found}, counted)}"
+            lines.append(_row(name, model, runs, test, counted))
     if len(groups) > 1 and all(pooled.values()):
         paired = all({o.seed for o in found.get(PAIR[0], [])} == {o.seed for o in found.get(PAIR[1], [])}
                      for found in groups.values())
         if paired:  # every run has its pair: the discordant pairs of every group together
-            pooled_test = f"paired: {paired_test(groups)}"
+            pooled_test = f"paired: {paired_test(groups, counted)}"
         else:
-            pooled_test = f"not all paired: Fisher p = {fisher(*(pooled[m] for m in PAIR)):.2g}"
+            pooled_test = f"not all paired: Fisher p = {fisher(*(pooled[m] for m in PAIR), counted):.2g}"
         for model in PAIR:
-            lines.append(_row("all of them", model, pooled[model], pooled_test if model == PAIR[1] else ""))
+            lines.append(_row("all of them", model, pooled[model], pooled_test if model == PAIR[1] else "", counted))
     return lines
 
 

@@ -199,7 +199,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     from lambert_tutorial.analysis.robustness import failure_table, health_table, outcomes
 
     groups = {str(root): outcomes(root, args.setting) for root in args.runs}
-    print("\n".join(failure_table(groups)))
+    print("\n".join(failure_table(groups, args.count)))
     print("\nat the end, inside the network (described, not part of the rule):")
     print("\n".join(health_table(groups)))
     return 0

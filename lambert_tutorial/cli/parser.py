@@ -11,6 +11,7 @@ from pathlib import Path
 
 from lambert_tutorial import __version__
 from lambert_tutorial.agents import MODEL_NAMES
+from lambert_tutorial.analysis.robustness import COUNTED
 from lambert_tutorial.bench import STAGES
 from lambert_tutorial.cli.args import (Parser, add_common, command, env_id, existing_dir, gif_file,
                                        non_negative_float, non_negative_int, positive_int, run_dir, writable_dir)
@@ -150,6 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
                 cmd_robustness)
     p.add_argument("--runs", nargs="+", type=existing_dir, required=True, help="sweep directories, one group each")
     p.add_argument("--setting", choices=SETTINGS, default="scratch", help="the setting whose runs are counted")
+    p.add_argument("--count", choices=COUNTED, default="failed",
+                   help="what the rates and tests count: failed (collapsed or not reading, the design's outcome) or "
+                        "collapsed alone (the follow-up's)")
 
     p = command(commands, "decisive", "the decisive experiment (docs/decisive.md): the pilot's pick, then lamBERT "
                 "against w/o ML paired by seed on every endpoint over the pairs that have it (paired t, exact "
