@@ -87,3 +87,16 @@ def test_the_sweep_indexes_its_runs_in_runs_json_as_each_finishes(tmp_path, monk
         (stretch,) = run["stretches"]
         assert stretch["processor"] and stretch["cpu_count"] >= 1 and stretch["torch"] == torch.__version__
         assert stretch["device"] == "cpu" and run["steps"] == 128 and run["wall_h"] >= 0
+
+
+def test_a_run_shipped_by_its_log_alone_is_complete_and_never_trained_anew(tmp_path, capsys):
+    runs = sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), settings=("scratch",), progress=False,
+                 options=JobOptions(weights_only=True))
+    (runs[0] / "weights.pt").unlink()  # as results/robustness ships seeds 1-9: config, log, history
+    log = (runs[0] / "log.csv").read_bytes()
+    capsys.readouterr()
+    train = ["train", "--setting", "scratch", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]
+    assert main(train) == 0 and "complete as shipped, by its log (128 steps); nothing to do" in capsys.readouterr().out
+    assert sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), settings=("scratch",), progress=False) == runs
+    assert main(train + ["--steps", "256"]) == 2 and "cannot be lengthened to 256" in capsys.readouterr().err
+    assert (runs[0] / "log.csv").read_bytes() == log and not (runs[0] / "checkpoint.pt").exists()

@@ -131,6 +131,20 @@ def prepare(cfg: ExperimentConfig, out: Path, run: RunDir) -> tuple[bool, Path |
     return resuming, source
 
 
+def shipped_by_its_log(run: RunDir, cfg: ExperimentConfig) -> bool:
+    """A finished run shipped by its files alone (no checkpoint, no weights: results/robustness, results/decisive):
+    True, saying so, where its log reaches `cfg`'s budget; RunError where `cfg` asks for more, since nothing is
+    left to resume from. Never trained anew over: the log is the result."""
+    if run.checkpoint.exists() or run.weights.exists() or not run.is_run() or not run.curve_is_complete():
+        return False
+    logged = int(float(run.log_rows()[-1]["step"]))
+    if logged < cfg.total_steps:
+        raise RunError(f"{run.path} is a finished run shipped by its log alone ({logged:,} steps): it keeps no "
+                       f"weights, so it cannot be lengthened to {cfg.total_steps:,}; train it anew elsewhere")
+    print(f"{run.path}: complete as shipped, by its log ({logged:,} steps); nothing to do")
+    return True
+
+
 def run_state(update: PPOUpdate, collector: RolloutCollector) -> dict:
     """What a resumed run needs to continue bit for bit: weights, Adam, every RNG, the envs mid-episode."""
     return {"agent": update.agent.state_dict(), "optimizer": update.optimizer.state_dict(),
@@ -326,6 +340,8 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
     shipped = None if resuming or not run.weights.exists() else load_checkpoint(run.weights)
     if shipped is not None and shipped["update"] >= total_updates:  # finished as shipped: not even a lock written
         print(f"{run.path}: complete ({shipped['update']} updates, {shipped['step']:,} steps); nothing to do")
+        return run.path
+    if shipped_by_its_log(run, cfg):
         return run.path
     with RunLock(run), subnormals_flushed() as flushed:  # flushed: faster, same learning (runtime.py)
         resuming, source = prepare(cfg, out, run)  # again: another train may have written here before we locked
