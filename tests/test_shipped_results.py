@@ -177,3 +177,14 @@ def test_the_robustness_pages_tables_are_what_robustness_prints_for_the_runs_the
     groups = {root: outcomes(REPO / root, "scratch") for root in roots}
     assert shown == failure_table(groups)
     assert page.split("<!-- robustness: inside -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == health_table(groups)
+
+
+def test_the_robustness_follow_ups_table_is_what_robustness_count_collapsed_prints():
+    from lambert_tutorial.analysis.robustness import failure_table, outcomes
+
+    root = "results/robustness-followup/lr0.002"
+    page = (REPO / "docs" / "robustness.md").read_text()
+    shown = page.split("<!-- robustness: follow-up -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    found = outcomes(REPO / root, "scratch")
+    assert [len(found[m]) for m in ("lambert", "lambert-noml")] == [10, 10]  # seeds 10-19, as fixed before the runs
+    assert shown == failure_table({root: found}, "collapsed")
