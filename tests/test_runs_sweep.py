@@ -100,3 +100,14 @@ def test_a_run_shipped_by_its_log_alone_is_complete_and_never_trained_anew(tmp_p
     assert sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), settings=("scratch",), progress=False) == runs
     assert main(train + ["--steps", "256"]) == 2 and "cannot be lengthened to 256" in capsys.readouterr().err
     assert (runs[0] / "log.csv").read_bytes() == log and not (runs[0] / "checkpoint.pt").exists()
+
+
+
+def test_a_transfer_shipped_by_its_log_needs_its_multitask_weights_no_more(tmp_path, capsys):
+    runs = sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), settings=("multitask", "transfer"),
+                 progress=False, options=JobOptions(weights_only=True))
+    for run in runs:  # as a decisive pair ships once its transfers have trained
+        (run / "weights.pt").unlink()
+    capsys.readouterr()
+    assert main(["train", "--setting", "transfer", "--model", "cnn-gru", "--preset", "quick", "--out", str(tmp_path)]) == 0
+    assert "complete as shipped, by its log" in capsys.readouterr().out

@@ -335,13 +335,13 @@ def train(cfg: ExperimentConfig, out: Path, progress: bool = True,
         require_tensorboard()
     device = resolve_device(cfg.device)
     generator = seed_everything(cfg.seed)
+    if shipped_by_its_log(run, cfg):  # before prepare: a shipped transfer needs no multitask weights any more
+        return run.path
     resuming, _ = prepare(cfg, out, run)
     total_updates = math.ceil(cfg.total_steps / cfg.steps_per_update)
     shipped = None if resuming or not run.weights.exists() else load_checkpoint(run.weights)
     if shipped is not None and shipped["update"] >= total_updates:  # finished as shipped: not even a lock written
         print(f"{run.path}: complete ({shipped['update']} updates, {shipped['step']:,} steps); nothing to do")
-        return run.path
-    if shipped_by_its_log(run, cfg):
         return run.path
     with RunLock(run), subnormals_flushed() as flushed:  # flushed: faster, same learning (runtime.py)
         resuming, source = prepare(cfg, out, run)  # again: another train may have written here before we locked
