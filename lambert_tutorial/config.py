@@ -217,6 +217,7 @@ DECISIVE_CANDIDATES = {
     "easier": ("MiniGrid-Fetch-6x6-N2-v0", "MiniGrid-GoToDoor-6x6-v0"),  # if it ends below 0.4
 }
 DECISIVE_TASKS = "paper"  # the pilot kept them: its pair at 0.53 and 0.66 over 600–800k steps (docs/decisive.md)
+DECISIVE_SEEDS = tuple(range(8))  # its pairs, fixed before the pilot; its verdict reads all eight
 
 
 def decisive(setting: str = "multitask", model: str = "lambert", seed: int = 0) -> ExperimentConfig:

@@ -10,6 +10,7 @@ import pytest
 from lambert_tutorial import intervals
 from lambert_tutorial.analysis.decisive import Endpoint, endpoints, pilot_levels, pilot_pick, primary_endpoint, report
 from lambert_tutorial.cli import main
+from lambert_tutorial.config import DECISIVE_SEEDS
 from lambert_tutorial.envs import task_name
 from tests.test_analysis_claims import fake_run
 
@@ -89,15 +90,16 @@ def test_every_endpoint_pairs_by_seed_and_says_ahead_earlier_or_level(tmp_path):
             run.log_file.write_text("".join(run.log_file.read_text().splitlines(keepends=True)[:21]))
     found = {e.name: e for e in endpoints(tmp_path)}
     primary = found["multitask: mean return over 600–800k steps (primary)"]
-    assert primary.seeds == [0, 1, 2, 3, 4] and primary.verdict_text.startswith("lamBERT ahead by 0.05")
-    assert primary.verdict_text == f"lamBERT ahead by {primary.mean:.3f} [{primary.interval[0]:+.3f}, {primary.interval[1]:+.3f}]"
+    assert primary.seeds == [0, 1, 2, 3, 4] and primary.interim  # five of the design's eight
+    assert primary.verdict_text == (f"interim, 5 of 8 pairs: lamBERT ahead by {primary.mean:.3f} "
+                                    f"[{primary.interval[0]:+.3f}, {primary.interval[1]:+.3f}]")
     assert found["multitask: mean return over the last 20%"].seeds == [0, 1, 2, 3, 4]
     first, second = (found[f"multitask: first step the probe's gap on {t} reaches 0.5"] for t in tasks)
     assert first.differences == pytest.approx([-8064 * (10 + s) for s in range(5)])  # 10+s against 20+2s updates
-    assert first.verdict_text.startswith("lamBERT earlier by ") and not first.left_out
+    assert first.verdict_text.startswith("interim, 5 of 8 pairs: lamBERT earlier by ") and not first.left_out
     assert second.seeds == [0, 1, 2, 3] and second.differences == [0.0] * 4  # seed 4's w/o ML never read it
     assert second.left_out == "never reached: lamBERT 0, w/o ML 1"
-    assert second.verdict_text == "level"  # no spread: nothing to size a detectable difference by
+    assert second.verdict_text == "interim, 4 of 8 pairs: level"  # no spread: nothing to size a detectable difference by
     last = found["transfer: mean return over the last 20%"]
     assert last.seeds == [1, 2, 3, 4]  # seed 0's w/o ML transfer is still training
     assert last.differences == pytest.approx([0.02 * s for s in range(1, 5)])
@@ -105,6 +107,16 @@ def test_every_endpoint_pairs_by_seed_and_says_ahead_earlier_or_level(tmp_path):
     assert level.verdict_text == f"level (no difference ≥ {level.detectable:.3f} detectable)"
     rows = report(tmp_path)
     assert len(rows) == 2 + len(found) and "| multitask: mean return over 600–800k steps (primary) | 5 |" in rows[2]
+
+
+def test_the_verdict_is_called_interim_until_the_designs_eight_pairs_are_in():
+    rng = np.random.default_rng(2)
+    lam, noml = list(0.6 + 0.1 * rng.standard_normal(8)), list(0.5 + 0.1 * rng.standard_normal(8))
+    assert len(DECISIVE_SEEDS) == 8  # docs/decisive.md: seeds 0-7, fixed before the pilot
+    whole, early = Endpoint("x", list(range(8)), lam, noml, planned=8), Endpoint("x", [0, 1, 2], lam[:3], noml[:3], planned=8)
+    assert not whole.interim and not whole.verdict_text.startswith("interim")
+    assert early.interim and early.verdict_text.startswith("interim, 3 of 8 pairs: ")
+    assert Endpoint("x", [0, 1, 2], lam[:3], noml[:3]).verdict_text == early.verdict_text.removeprefix("interim, 3 of 8 pairs: ")
 
 
 def test_the_decisive_command_prints_the_pilots_pick_the_endpoints_and_the_health(tmp_path, capsys):
@@ -115,4 +127,5 @@ def test_the_decisive_command_prints_the_pilots_pick_the_endpoints_and_the_healt
     assert out[0] == "pilot (pair 0, mean return over 600–800k steps): lamBERT (prop.) 0.950, lamBERT (w/o ML) 0.950 -> tasks 'harder'"
     assert out[3].startswith("| multitask: mean return over 600–800k steps (primary) | 1 | 0.950 | 0.950 | +0.000 |")
     assert "1 pair: no interval yet" in out[3]
+    assert "interim: 1 of the design's 8 pairs; its verdict reads all of them." in "\n".join(out)
     assert any(line.startswith(f"| {tmp_path} | lamBERT (w/o ML) | 1 | 0 | 0 | 0 of 1") for line in out)

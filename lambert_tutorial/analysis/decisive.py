@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from lambert_tutorial import intervals, windows
+from lambert_tutorial.config import DECISIVE_SEEDS
 from lambert_tutorial.analysis.claims import LAMBERTS, mean_in
 from lambert_tutorial.analysis.curves import gap_curve, seed_dirs
 from lambert_tutorial.envs import task_name
@@ -57,6 +58,11 @@ class Endpoint:
     noml: list[float]
     unit: str = "return"  # or "steps": fewer is better
     left_out: str = ""  # the pairs that do not have it, and why
+    planned: int = 0  # the pairs the design fixed: fewer in, and the verdict is an interim look, said so
+
+    @property
+    def interim(self) -> bool:
+        return len(self.seeds) < self.planned
 
     @property
     def differences(self) -> list[float]:
@@ -88,16 +94,19 @@ class Endpoint:
     @property
     def verdict_text(self) -> str:
         """'lamBERT ahead by Y [a, b]' / 'behind by' ('earlier' / 'later' for steps) where the interval excludes 0,
-        else 'level (no difference ≥ X detectable)'."""
+        else 'level (no difference ≥ X detectable)'; before the planned pairs are in, 'interim, k of N pairs: '
+        first, since a look at a few pairs is not the verdict the design fixed."""
         if len(self.seeds) < 2:
             return f"{len(self.seeds)} pair: no interval yet"
         low, high = self.interval
         if low <= 0 <= high:
             detectable = self.detectable  # nan where the differences have no spread to size it by
-            return "level" if np.isnan(detectable) else f"level (no difference ≥ {self.show(detectable)} detectable)"
-        words = ("ahead", "behind") if self.unit == "return" else ("later", "earlier")
-        return (f"lamBERT {words[0] if low > 0 else words[1]} by {self.show(abs(self.mean))} "
-                f"[{self.show(low, True)}, {self.show(high, True)}]")
+            said = "level" if np.isnan(detectable) else f"level (no difference ≥ {self.show(detectable)} detectable)"
+        else:
+            words = ("ahead", "behind") if self.unit == "return" else ("later", "earlier")
+            said = (f"lamBERT {words[0] if low > 0 else words[1]} by {self.show(abs(self.mean))} "
+                    f"[{self.show(low, True)}, {self.show(high, True)}]")
+        return f"interim, {len(self.seeds)} of {self.planned} pairs: {said}" if self.interim else said
 
 
 def _pairs(root: Path, setting: str, ready) -> list[int]:
@@ -110,7 +119,7 @@ def window_endpoint(root: Path, setting: str, window: windows.Window, name: str,
     """The mean return over `window` of every pair that is `ready`."""
     seeds = _pairs(root, setting, ready)
     lam, noml = ([mean_in(RunDir.of(root, setting, m, s).path, window) for s in seeds] for m in LAMBERTS)
-    return Endpoint(name, seeds, lam, noml)
+    return Endpoint(name, seeds, lam, noml, planned=len(DECISIVE_SEEDS))
 
 
 def paper_window_endpoint(root: Path) -> Endpoint:
@@ -147,7 +156,7 @@ def reading_endpoint(root: Path, task: str) -> Endpoint:
             noml.append(steps["lambert-noml"])
     left_out = f"never reached: lamBERT {never['lambert']}, w/o ML {never['lambert-noml']}" if any(never.values()) else ""
     return Endpoint(f"multitask: first step the probe's gap on {task} reaches {READS_AT}", seeds, lam, noml,
-                    "steps", left_out)
+                    "steps", left_out, len(DECISIVE_SEEDS))
 
 
 def endpoints(root: Path) -> list[Endpoint]:
