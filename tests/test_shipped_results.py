@@ -175,6 +175,7 @@ def test_the_robustness_pages_tables_are_what_robustness_prints_for_the_runs_the
     roots = [name for name in names if name != "all of them"]
     assert roots == [f"results/robustness/lr{lr}" for lr in ("0.0003", "0.001", "0.002")]
     groups = {root: outcomes(REPO / root, "scratch") for root in roots}
+    assert [len(found[m]) for found in groups.values() for m in ("lambert", "lambert-noml")] == [10] * 6  # seeds 0-9
     assert shown == failure_table(groups)
     assert page.split("<!-- robustness: inside -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == health_table(groups)
 

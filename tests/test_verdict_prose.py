@@ -64,10 +64,10 @@ def test_the_readme_states_the_mask_loss_verdict_of_each_setting():
     assert {"mask-loss-scratch", "mask-loss-multitask", "mask-loss-transfer"} <= keys
 
 
-# the robustness measurement's figures in prose: `<!-- robustness failed MODEL in ROOT -->` before the bold
-# "k of n [low, high]" that `robustness` gives that model there, `<!-- robustness failed in ROOT,ROOT... -->` before
-# the bold discordant pairs and McNemar p of those directories together ("collapsed" for collapse alone; scratch
-# runs, docs/robustness.md)
+# the robustness measurement's figures in prose: `<!-- robustness failed MODEL in ROOT[,ROOT...] -->` before the
+# bold "k of n [low, high]" that `robustness` gives that model's runs there, `<!-- robustness failed in
+# ROOT,ROOT... -->` before the bold discordant pairs and McNemar p of those directories together ("collapsed" for
+# collapse alone; scratch runs, docs/robustness.md)
 ROBUSTNESS_TAG = re.compile(r"<!--\s+robustness\s+(failed|collapsed)\s+(?:(\S+)\s+)?in\s+(\S+)\s+-->")
 
 
@@ -86,8 +86,9 @@ def test_every_robustness_figure_in_prose_is_what_robustness_gives(name):
         bold = BOLD.search(PROSE[name], tag.end())
         said = " ".join(bold[1].split())
         counted, model, roots = tag[1], tag[2], tag[3].split(",")
-        if model:
-            assert said == rate(failures(roots[0])[model], counted), f"{name}: {model} in {roots[0]} says {said!r}"
+        if model:  # several directories: their runs together
+            runs = [run for root in roots for run in failures(root)[model]]
+            assert said == rate(runs, counted), f"{name}: {model} in {roots} says {said!r}"
         else:
             assert said == paired_test({r: failures(r) for r in roots}, counted), f"{name}: {roots} say {said!r}"
 
