@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from lambert_tutorial import intervals, windows
-from lambert_tutorial.config import DECISIVE_SEEDS
 from lambert_tutorial.analysis.claims import LAMBERTS, mean_in
 from lambert_tutorial.analysis.curves import gap_curve, seed_dirs
+from lambert_tutorial.config import DECISIVE_SEEDS
 from lambert_tutorial.envs import task_name
 from lambert_tutorial.runs.directory import RunDir
 

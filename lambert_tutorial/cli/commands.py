@@ -207,8 +207,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 def cmd_decisive(args: argparse.Namespace) -> int:
     from lambert_tutorial.analysis.decisive import endpoints, pilot_levels, pilot_pick, report
-    from lambert_tutorial.config import DECISIVE_SEEDS
     from lambert_tutorial.analysis.robustness import failure_table, outcomes
+    from lambert_tutorial.config import DECISIVE_SEEDS
 
     levels = pilot_levels(args.runs)
     if levels is None:
