@@ -105,7 +105,7 @@ def test_every_endpoint_pairs_by_seed_and_says_ahead_earlier_or_level(tmp_path):
     assert last.differences == pytest.approx([0.02 * s for s in range(1, 5)])
     level = Endpoint("x", [0, 1, 2, 3], [0.5, 0.6, 0.5, 0.6], [0.6, 0.5, 0.5, 0.6])
     assert level.verdict_text == f"level (no difference ≥ {level.detectable:.3f} detectable)"
-    rows = report(tmp_path)
+    rows = report(endpoints(tmp_path))
     assert len(rows) == 2 + len(found) and "| multitask: mean return over 600–800k steps (primary) | 5 |" in rows[2]
 
 

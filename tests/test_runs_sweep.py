@@ -102,7 +102,6 @@ def test_a_run_shipped_by_its_log_alone_is_complete_and_never_trained_anew(tmp_p
     assert (runs[0] / "log.csv").read_bytes() == log and not (runs[0] / "checkpoint.pt").exists()
 
 
-
 def test_a_transfer_shipped_by_its_log_needs_its_multitask_weights_no_more(tmp_path, capsys):
     runs = sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), settings=("multitask", "transfer"),
                  progress=False, options=JobOptions(weights_only=True))

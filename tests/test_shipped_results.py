@@ -17,6 +17,13 @@ from lambert_tutorial.runs.evaluation import evaluate
 from lambert_tutorial.runs.sweep import SEEDS, SWEEP_ORDER
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def table_after(text: str, marker: str) -> list[str]:
+    """The lines of the table that follows `marker`'s line in `text`, up to the first blank line."""
+    return text.split(marker + "\n", 1)[1].split("\n\n", 1)[0].splitlines()
+
+
 SHIPPED = REPO / "results" / "small"
 JOBS = [(setting, model, seed) for setting in SWEEP_ORDER for model in MODEL_NAMES for seed in SEEDS]
 RUNS = [str(RunDir.of(SHIPPED, *job).path.relative_to(SHIPPED)) for job in JOBS]
@@ -64,7 +71,7 @@ def claims_of(runs: Path) -> list[str]:
 
 def test_the_results_pages_claims_table_is_what_claims_prints_for_the_shipped_runs():
     page = (REPO / "docs" / "results.md").read_text()
-    shown = page.split("<!-- claims table -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    shown = table_after(page, "<!-- claims table -->")
     assert shown == claims_of(SHIPPED)
 
 
@@ -80,7 +87,7 @@ def test_the_first_sweeps_tables_in_docs_are_what_tables_and_claims_print_for_th
     tables = doc.split("<!-- first sweep: tables -->\n", 1)[1].split("\n\n## ", 1)[0]
     assert tables == "\n\n".join(f"<!-- table {name} -->\n" + "\n".join(lines)
                                  for name, lines in result_tables(root).items())
-    claims = doc.split("<!-- first sweep: claims -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    claims = table_after(doc, "<!-- first sweep: claims -->")
     assert claims == claims_of(root)
 
 
@@ -152,7 +159,7 @@ def test_the_results_pages_tables_are_what_tables_prints_for_the_shipped_runs():
                             "health", "wall"]
     assert page.count("<!-- table ") == len(tables)
     for name, lines in tables.items():
-        assert page.split(f"<!-- table {name} -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == lines, name
+        assert table_after(page, f"<!-- table {name} -->") == lines, name
 
 
 def test_the_decisive_tasks_are_what_the_pilot_rule_picked_on_the_shipped_pilot():
@@ -170,14 +177,14 @@ def test_the_robustness_pages_tables_are_what_robustness_prints_for_the_runs_the
     from lambert_tutorial.analysis.robustness import failure_table, health_table, outcomes
 
     page = (REPO / "docs" / "robustness.md").read_text()
-    shown = page.split("<!-- robustness: scratch -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    shown = table_after(page, "<!-- robustness: scratch -->")
     names = dict.fromkeys(line.split(" | ")[0].lstrip("| ") for line in shown[2:])  # the first column, in order
     roots = [name for name in names if name != "all of them"]
     assert roots == [f"results/robustness/lr{lr}" for lr in ("0.0003", "0.001", "0.002")]
     groups = {root: outcomes(REPO / root, "scratch") for root in roots}
     assert [len(found[m]) for found in groups.values() for m in ("lambert", "lambert-noml")] == [10] * 6  # seeds 0-9
     assert shown == failure_table(groups)
-    assert page.split("<!-- robustness: inside -->\n", 1)[1].split("\n\n", 1)[0].splitlines() == health_table(groups)
+    assert table_after(page, "<!-- robustness: inside -->") == health_table(groups)
 
 
 def test_the_robustness_follow_ups_table_is_what_robustness_count_collapsed_prints():
@@ -185,7 +192,7 @@ def test_the_robustness_follow_ups_table_is_what_robustness_count_collapsed_prin
 
     root = "results/robustness-followup/lr0.002"
     page = (REPO / "docs" / "robustness.md").read_text()
-    shown = page.split("<!-- robustness: follow-up -->\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    shown = table_after(page, "<!-- robustness: follow-up -->")
     found = outcomes(REPO / root, "scratch")
     assert [len(found[m]) for m in ("lambert", "lambert-noml")] == [10, 10]  # seeds 10-19, as fixed before the runs
     assert shown == failure_table({root: found}, "collapsed")

@@ -177,12 +177,12 @@ def endpoints(root: Path) -> list[Endpoint]:
     return found
 
 
-def report(root: Path) -> list[str]:
-    """Markdown: one row per endpoint, each model's mean over its pairs, the paired difference with its 95% t
-    interval, the exact sign-flip p and the verdict."""
+def report(found: list[Endpoint]) -> list[str]:
+    """Markdown: one row per endpoint (`endpoints`), each model's mean over its pairs, the paired difference with its
+    95% t interval, the exact sign-flip p and the verdict."""
     lines = ["| endpoint | pairs | lamBERT | w/o ML | lamBERT − w/o ML, paired 95% | sign-flip p | verdict |",
              "|---|---|---|---|---|---|---|"]
-    for e in endpoints(root):
+    for e in found:
         if not e.seeds:
             lines.append(f"| {e.name} | 0 |  |  |  |  | no pair yet{f'; {e.left_out}' if e.left_out else ''} |")
             continue
@@ -195,3 +195,13 @@ def report(root: Path) -> list[str]:
         lines.append(f"| {e.name} | {len(e.seeds)} | {e.show(float(np.mean(e.lambert)))} | "
                      f"{e.show(float(np.mean(e.noml)))} | {difference} | {p} | {verdict} |")
     return lines
+
+
+def interim_note(found: list[Endpoint]) -> str | None:
+    """While fewer than the design's pairs are in: how many, and the smallest sign-flip p so few pairs can give."""
+    pairs = max((len(e.seeds) for e in found), default=0)
+    if pairs >= len(DECISIVE_SEEDS):
+        return None
+    return (f"interim: {pairs} of the design's {len(DECISIVE_SEEDS)} pairs; its verdict reads all of them. "
+            f"The exact sign-flip p of n pairs is at least 2/2^n ({2 / 2 ** max(pairs, 1):.2g} at {pairs}, "
+            f"{2 / 2 ** len(DECISIVE_SEEDS):.2g} at {len(DECISIVE_SEEDS)}).")

@@ -206,9 +206,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def cmd_decisive(args: argparse.Namespace) -> int:
-    from lambert_tutorial.analysis.decisive import endpoints, pilot_levels, pilot_pick, report
+    from lambert_tutorial.analysis.decisive import endpoints, interim_note, pilot_levels, pilot_pick, report
     from lambert_tutorial.analysis.robustness import failure_table, outcomes
-    from lambert_tutorial.config import DECISIVE_SEEDS
 
     levels = pilot_levels(args.runs)
     if levels is None:
@@ -216,12 +215,10 @@ def cmd_decisive(args: argparse.Namespace) -> int:
     else:
         shown = ", ".join(f"{MODELS[m].label} {v:.3f}" for m, v in levels.items())
         print(f"pilot (pair 0, mean return over 600–800k steps): {shown} -> tasks {pilot_pick(levels)!r}")
-    print("\n".join(report(args.runs)))
-    pairs = max((len(e.seeds) for e in endpoints(args.runs)), default=0)
-    if pairs < len(DECISIVE_SEEDS):
-        print(f"\ninterim: {pairs} of the design's {len(DECISIVE_SEEDS)} pairs; its verdict reads all of them. "
-              f"The exact sign-flip p of n pairs is at least 2/2^n ({2 / 2 ** max(pairs, 1):.2g} at {pairs}, "
-              f"{2 / 2 ** len(DECISIVE_SEEDS):.2g} at {len(DECISIVE_SEEDS)}).")
+    found = endpoints(args.runs)
+    print("\n".join(report(found)))
+    if note := interim_note(found):
+        print(f"\n{note}")
     health = outcomes(args.runs, "multitask")
     if any(health.values()):
         print("\nhealth of the finished multitask runs (collapsed, or not reading a task at the end):")
