@@ -218,6 +218,7 @@ DECISIVE_CANDIDATES = {
 }
 DECISIVE_TASKS = "paper"  # the pilot kept them: its pair at 0.53 and 0.66 over 600–800k steps (docs/decisive.md)
 DECISIVE_SEEDS = tuple(range(8))  # its pairs, fixed before the pilot; its verdict reads all eight
+PLANNED_SEEDS = {"decisive": DECISIVE_SEEDS}  # presets whose design fixed their seeds: fewer in is an interim look
 
 
 def decisive(setting: str = "multitask", model: str = "lambert", seed: int = 0) -> ExperimentConfig:

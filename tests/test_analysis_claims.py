@@ -10,7 +10,7 @@ import torch
 import lambert_tutorial.analysis.claims as claims
 from lambert_tutorial.agents import AgentOutput
 from lambert_tutorial.analysis.claims import FAILS, HOLDS, LEVEL, UNTESTED, claims_table
-from lambert_tutorial.config import preset_config, to_dict
+from lambert_tutorial.config import DECISIVE_SEEDS, preset_config, to_dict
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, N_ACTIONS
 from lambert_tutorial.grounding import SCENERY, attention_peaks
 from lambert_tutorial.runs.directory import RunDir
@@ -20,9 +20,9 @@ from lambert_tutorial.tokenizer import N_CELLS, Tokenizer
 STEP = 8064
 
 
-def fake_run(root, setting, model, seed, returns, per_mission=None):
+def fake_run(root, setting, model, seed, returns, per_mission=None, preset="small"):
     """A run directory whose log holds `returns`, one per update of STEP env steps."""
-    cfg = preset_config("small", setting, model, seed)
+    cfg = preset_config(preset, setting, model, seed)
     cfg.total_steps = STEP * len(returns)
     run = RunDir.of(root, setting, model, seed)
     run.path.mkdir(parents=True)
@@ -310,6 +310,25 @@ def test_the_mask_loss_rows_pair_lambert_with_wo_ml_by_seed(tmp_path):
     assert claims.mask_loss_claims(tmp_path / "ahead")[1].verdict == FAILS
 
 
+def test_the_mask_loss_rows_of_a_design_with_fixed_pairs_are_an_interim_look_until_all_of_them_are_in(tmp_path):
+    def pair(root, seed, preset):
+        fake_run(root, "multitask", "lambert", seed, [0.5 + 0.01 * seed] * 100, preset=preset)
+        fake_run(root, "multitask", "lambert-noml", seed, [0.6 + 0.012 * seed] * 100, preset=preset)
+
+    for seed in (0, 1):
+        pair(tmp_path / "decisive", seed, "decisive")
+        pair(tmp_path / "small", seed, "small")
+    row = claims.mask_loss_claims(tmp_path / "decisive")[1]
+    assert row.verdict == FAILS and row.interim == f"2 of {len(DECISIVE_SEEDS)} pairs"
+    assert row.verdict_text == f"interim, 2 of {len(DECISIVE_SEEDS)} pairs: {FAILS}"
+    assert f"| **interim, 2 of {len(DECISIVE_SEEDS)} pairs: {FAILS}** |" in row_of(
+        claims_table(tmp_path / "decisive"), "The mask loss helps (multitask)")
+    assert claims.mask_loss_claims(tmp_path / "small")[1].verdict_text == FAILS  # the sweep fixed no such design
+    for seed in DECISIVE_SEEDS[2:]:
+        pair(tmp_path / "decisive", seed, "decisive")
+    assert claims.mask_loss_claims(tmp_path / "decisive")[1].verdict_text == FAILS  # all eight in: the verdict
+
+
 def test_a_level_verdict_names_the_smallest_difference_its_runs_could_have_detected(tmp_path):
     for seed, (a, b) in enumerate(((0.5, 0.52), (0.7, 0.66), (0.9, 0.91))):
         fake_run(tmp_path, "multitask", "lambert", seed, [a] * 100)
@@ -333,6 +352,7 @@ def test_claims_prints_markdown_text_or_json_and_shows_its_progress(tmp_path, ca
     assert [r["key"] for r in rows] == list(claims.CLAIM_KEYS) and "claims on" in err  # tqdm's bar on stderr
     multitask = rows[1]
     assert multitask["verdict"] == HOLDS and multitask["detectable"] is None and multitask["ours"].startswith("mean")
+    assert multitask["interim"] is None  # the small preset fixes no number of pairs
     assert main(["claims", "--runs", str(tmp_path), "--format", "text"]) == 0
     text = capsys.readouterr().out
     assert "The mask loss helps (multitask): lamBERT above w/o ML\n  verdict: holds\n  ours: " in text

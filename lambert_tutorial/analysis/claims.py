@@ -3,22 +3,24 @@
 Every number is a mean over the seeds found with its 95% t interval over seeds (`intervals.seed_interval`), of the
 return averaged over a window of the budget (`windows`) unless the row says otherwise. Each comparison a claim makes
 is a difference between two models (or a model and a threshold) whose interval either lies on the claimed side of 0
-("yes"), on the other side ("no"), or straddles it ("level"). lamBERT against w/o ML is paired by seed (the two start
-from the same network and the same first rollout), every other pair of models is compared by Welch's interval. A
-claim holds when every comparison says yes, does not hold when one says no, and is "level" otherwise: a difference
+("yes"), on the other side ("no"), or straddles it ("level"). lamBERT against w/o ML is paired by seed (the two
+start from the same network and the same first rollout), every other pair of models is compared by Welch's interval.
+A claim holds when every comparison says yes, does not hold when one says no, and is "level" otherwise: a difference
 inside the noise of the seeds is no verdict, and a level verdict names the smallest difference its runs could have
 detected (80% power, `intervals.detectable_difference`), the largest over its level comparisons. A claim that two
 models are the same reads "level" at best: seeds can fail to tell them apart, never show them equal. With a single
-seed there is no interval, and the means decide. Attention peak rates get binomial (Clopper-Pearson) intervals over
-observations instead. "not tested at this budget" where the runs a claim needs are missing. (A single run's
-`evaluate` figures carry their own intervals over its episodes, per_mission.json; a claim compares models over
+seed there is no interval, and the means decide. Where the runs' preset fixed its number of pairs before its runs
+(the decisive experiment's eight, `config.PLANNED_SEEDS`), a mask-loss row over fewer is led by "interim, k of N
+pairs:": a look at some of the pairs, not the design's verdict. Attention peak rates get binomial (Clopper-Pearson)
+intervals over observations instead. "not tested at this budget" where the runs a claim needs are missing. (A single
+run's `evaluate` figures carry their own intervals over its episodes, per_mission.json; a claim compares models over
 seeds, whose spread includes the episodes'.)
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +30,7 @@ from tqdm.auto import tqdm
 from lambert_tutorial import windows
 from lambert_tutorial.agents import MODEL_NAMES, MODELS, make_agent
 from lambert_tutorial.analysis.curves import seed_dirs, smoothed_curve
+from lambert_tutorial.config import PLANNED_SEEDS
 from lambert_tutorial.envs import VERB_PHRASES
 from lambert_tutorial.grounding import attention_peaks
 from lambert_tutorial.intervals import detectable_difference, rate_interval, seed_interval, with_interval
@@ -49,13 +52,16 @@ class Claim:
     verdict: str
     detectable: float = math.nan  # a level verdict: the smallest difference its runs could have detected
     key: str = ""  # its name in prose about verdicts: <!-- claim KEY --> (CLAIM_KEYS)
+    interim: str = ""  # "k of N pairs" where the runs' design fixed N and fewer are in: a look, not its verdict
 
     @property
     def verdict_text(self) -> str:
-        """The verdict, a level one with its detectable difference."""
+        """The verdict, a level one with its detectable difference, led by "interim, k of N pairs:" where the
+        runs' design fixed more pairs than are in."""
+        said = self.verdict
         if self.verdict == LEVEL and not math.isnan(self.detectable):
-            return f"{LEVEL} (no difference ≥ {self.detectable:.2f} detectable)"
-        return self.verdict
+            said = f"{LEVEL} (no difference ≥ {self.detectable:.2f} detectable)"
+        return f"interim, {self.interim}: {said}" if self.interim else said
 
 
 @dataclass(frozen=True)
@@ -352,8 +358,18 @@ def mask_loss_claims(root: Path) -> list[Claim]:
         window, values = found
         ours = (f"mean over {window.name}: lamBERT − w/o ML "
                 f"{show_difference(values['lambert'], values['lambert-noml'], paired=True)}")
-        rows.append(judged(claim, ours, rule, [between("lambert", "lambert-noml", values)]))
+        row = judged(claim, ours, rule, [between("lambert", "lambert-noml", values)])
+        rows.append(replace(row, interim=interim(root, setting, values)))
     return rows
+
+
+def interim(root: Path, setting: str, values: dict[str, PerSeed]) -> str:
+    """ "k of N pairs" where the runs' preset fixed N seeds in its design (`config.PLANNED_SEEDS`) and only k
+    pairs are in, else "": the decisive experiment's rows before its eight pairs have trained."""
+    preset = seed_dirs(root, setting)["lambert"][0].read_config().get("preset")
+    planned = PLANNED_SEEDS.get(preset, ())
+    pairs = len(set(values["lambert"]) & set(values["lambert-noml"]) & set(planned))
+    return f"{pairs} of {len(planned)} pairs" if pairs < len(planned) else ""
 
 
 ATTENTION_KINDS = {"type_on_object_or_door": "a type head peaks on objects and doors",
