@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from lambert_tutorial import intervals
-from lambert_tutorial.analysis.decisive import Endpoint, endpoints, pilot_levels, pilot_pick, primary_endpoint, report
+from lambert_tutorial.analysis.decisive import (Endpoint, endpoints, pilot_levels, pilot_pick, primary_endpoint,
+                                               reference, report)
 from lambert_tutorial.cli import main
 from lambert_tutorial.config import DECISIVE_SEEDS
 from lambert_tutorial.envs import task_name
@@ -129,3 +130,17 @@ def test_the_decisive_command_prints_the_pilots_pick_the_endpoints_and_the_healt
     assert "1 pair: no interval yet" in out[3]
     assert "interim: 1 of the design's 8 pairs; its verdict reads all of them." in "\n".join(out)
     assert any(line.startswith(f"| {tmp_path} | lamBERT (w/o ML) | 1 | 0 | 0 | 0 of 1") for line in out)
+
+
+
+def test_the_reference_shows_cnn_gru_beside_the_bert_models_each_over_its_own_seeds(tmp_path, capsys):
+    for seed, level in enumerate((0.4, 0.5, 0.6)):
+        probed(tmp_path, "multitask", "cnn-gru", seed, flat(level), [10, 10])
+    probed(tmp_path, "multitask", "lambert", 0, flat(0.7), [10, 10])
+    probed(tmp_path, "multitask", "lambert-noml", 0, flat(0.8, updates=60), [10, 10])  # short of the window
+    table = reference(tmp_path)
+    low, high = intervals.seed_interval([0.4, 0.5, 0.6])
+    assert table[2:] == ["| lamBERT (prop.) | 1 | 0.700 |", f"| CNN+GRU | 3 | 0.500 [{low:.3f}, {high:.3f}] |"]
+    assert reference(tmp_path / "none") == []
+    assert main(["decisive", "--runs", str(tmp_path)]) == 0
+    assert "\n".join(table) in capsys.readouterr().out

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from lambert_tutorial import intervals, windows
+from lambert_tutorial.agents import MODEL_NAMES, MODELS
 from lambert_tutorial.analysis.claims import LAMBERTS, mean_in
 from lambert_tutorial.analysis.curves import gap_curve, seed_dirs
 from lambert_tutorial.config import DECISIVE_SEEDS
@@ -195,6 +196,21 @@ def report(found: list[Endpoint]) -> list[str]:
         lines.append(f"| {e.name} | {len(e.seeds)} | {e.show(float(np.mean(e.lambert)))} | "
                      f"{e.show(float(np.mean(e.noml)))} | {difference} | {p} | {verdict} |")
     return lines
+
+
+def reference(root: Path) -> list[str]:
+    """Markdown: every model's mean multitask return over 600–800k steps with its 95% t interval over the seeds
+    that have logged past the window: CNN+GRU beside the two BERT models, as the design shows it, outside the test
+    (its seeds start from networks of their own). [] before any run has."""
+    rows, runs = [], seed_dirs(root, "multitask")
+    for model in (m for m in MODEL_NAMES if m in runs):
+        values = [mean_in(run.path, windows.PAPER) for run in runs[model] if _past_the_window(run)]
+        if values:
+            mean = float(np.mean(values))
+            shown = (intervals.with_interval(mean, intervals.seed_interval(values), ".3f") if len(values) > 1
+                     else f"{mean:.3f}")
+            rows.append(f"| {MODELS[model].label} | {len(values)} | {shown} |")
+    return ["| model | seeds | mean return over 600–800k steps, 95% t over seeds |", "|---|---|---|", *rows] if rows else []
 
 
 def interim_note(found: list[Endpoint]) -> str | None:

@@ -206,7 +206,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def cmd_decisive(args: argparse.Namespace) -> int:
-    from lambert_tutorial.analysis.decisive import endpoints, interim_note, pilot_levels, pilot_pick, report
+    from lambert_tutorial.analysis.decisive import endpoints, interim_note, pilot_levels, pilot_pick, reference, report
     from lambert_tutorial.analysis.robustness import failure_table, outcomes
 
     levels = pilot_levels(args.runs)
@@ -219,6 +219,9 @@ def cmd_decisive(args: argparse.Namespace) -> int:
     print("\n".join(report(found)))
     if note := interim_note(found):
         print(f"\n{note}")
+    if beside := reference(args.runs):
+        print("\nbeside the test, each model over its own seeds (CNN+GRU the design's reference):")
+        print("\n".join(beside))
     health = outcomes(args.runs, "multitask")
     if any(health.values()):
         print("\nhealth of the finished multitask runs (collapsed, or not reading a task at the end):")
