@@ -310,7 +310,7 @@ def test_the_mask_loss_rows_pair_lambert_with_wo_ml_by_seed(tmp_path):
     assert claims.mask_loss_claims(tmp_path / "ahead")[1].verdict == FAILS
 
 
-def test_the_mask_loss_rows_of_a_design_with_fixed_pairs_are_an_interim_look_until_all_of_them_are_in(tmp_path):
+def test_the_rows_of_a_design_with_fixed_pairs_are_an_interim_look_until_all_of_them_are_in(tmp_path):
     def pair(root, seed, preset):
         fake_run(root, "multitask", "lambert", seed, [0.5 + 0.01 * seed] * 100, preset=preset)
         fake_run(root, "multitask", "lambert-noml", seed, [0.6 + 0.012 * seed] * 100, preset=preset)
@@ -318,15 +318,21 @@ def test_the_mask_loss_rows_of_a_design_with_fixed_pairs_are_an_interim_look_unt
     for seed in (0, 1):
         pair(tmp_path / "decisive", seed, "decisive")
         pair(tmp_path / "small", seed, "small")
-    row = claims.mask_loss_claims(tmp_path / "decisive")[1]
-    assert row.verdict == FAILS and row.interim == f"2 of {len(DECISIVE_SEEDS)} pairs"
-    assert row.verdict_text == f"interim, 2 of {len(DECISIVE_SEEDS)} pairs: {FAILS}"
-    assert f"| **interim, 2 of {len(DECISIVE_SEEDS)} pairs: {FAILS}** |" in row_of(
+    for seed in range(3):  # the reference: CNN+GRU's seeds are no pairs, and do not count
+        fake_run(tmp_path / "decisive", "multitask", "cnn-gru", seed, [0.4] * 100, preset="decisive")
+    found = {c.key: c for c in claims.all_claims(tmp_path / "decisive")}
+    planned = len(DECISIVE_SEEDS)
+    assert found["mask-loss-multitask"].verdict == FAILS and found["mask-loss-multitask"].interim == f"2 of {planned} pairs"
+    assert found["mask-loss-multitask"].verdict_text == f"interim, 2 of {planned} pairs: {FAILS}"
+    assert found["multitask-highest"].verdict_text == f"interim, 2 of {planned} pairs: {FAILS}"  # w/o ML above
+    assert found["transfer"].verdict == UNTESTED and not found["transfer"].interim  # nothing judged, nothing to call
+    assert f"| **interim, 2 of {planned} pairs: {FAILS}** |" in row_of(
         claims_table(tmp_path / "decisive"), "The mask loss helps (multitask)")
-    assert claims.mask_loss_claims(tmp_path / "small")[1].verdict_text == FAILS  # the sweep fixed no such design
-    for seed in DECISIVE_SEEDS[2:]:
+    assert {c.key: c.verdict_text for c in claims.all_claims(tmp_path / "small")}["mask-loss-multitask"] == FAILS
+    for seed in DECISIVE_SEEDS[2:]:  # all eight in: the verdict
         pair(tmp_path / "decisive", seed, "decisive")
-    assert claims.mask_loss_claims(tmp_path / "decisive")[1].verdict_text == FAILS  # all eight in: the verdict
+    assert all(not c.interim for c in claims.all_claims(tmp_path / "decisive"))
+    assert set(claims.ROW_SETTINGS) == set(claims.CLAIM_KEYS) - {k for k in claims.CLAIM_KEYS if k.startswith("attention")}
 
 
 def test_a_level_verdict_names_the_smallest_difference_its_runs_could_have_detected(tmp_path):

@@ -10,7 +10,7 @@ inside the noise of the seeds is no verdict, and a level verdict names the small
 detected (80% power, `intervals.detectable_difference`), the largest over its level comparisons. A claim that two
 models are the same reads "level" at best: seeds can fail to tell them apart, never show them equal. With a single
 seed there is no interval, and the means decide. Where the runs' preset fixed its number of pairs before its runs
-(the decisive experiment's eight, `config.PLANNED_SEEDS`), a mask-loss row over fewer is led by "interim, k of N
+(the decisive experiment's eight, `config.PLANNED_SEEDS`), a row over fewer pairs is led by "interim, k of N
 pairs:": a look at some of the pairs, not the design's verdict. Attention peak rates get binomial (Clopper-Pearson)
 intervals over observations instead. "not tested at this budget" where the runs a claim needs are missing. (A single
 run's `evaluate` figures carry their own intervals over its episodes, per_mission.json; a claim compares models over
@@ -20,7 +20,7 @@ seeds, whose spread includes the episodes'.)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -358,18 +358,8 @@ def mask_loss_claims(root: Path) -> list[Claim]:
         window, values = found
         ours = (f"mean over {window.name}: lamBERT − w/o ML "
                 f"{show_difference(values['lambert'], values['lambert-noml'], paired=True)}")
-        row = judged(claim, ours, rule, [between("lambert", "lambert-noml", values)])
-        rows.append(replace(row, interim=interim(root, setting, values)))
+        rows.append(judged(claim, ours, rule, [between("lambert", "lambert-noml", values)]))
     return rows
-
-
-def interim(root: Path, setting: str, values: dict[str, PerSeed]) -> str:
-    """ "k of N pairs" where the runs' preset fixed N seeds in its design (`config.PLANNED_SEEDS`) and only k
-    pairs are in, else "": the decisive experiment's rows before its eight pairs have trained."""
-    preset = seed_dirs(root, setting)["lambert"][0].read_config().get("preset")
-    planned = PLANNED_SEEDS.get(preset, ())
-    pairs = len(set(values["lambert"]) & set(values["lambert-noml"]) & set(planned))
-    return f"{pairs} of {len(planned)} pairs" if pairs < len(planned) else ""
 
 
 ATTENTION_KINDS = {"type_on_object_or_door": "a type head peaks on objects and doors",
@@ -417,6 +407,24 @@ CLAIM_KEYS = ("mask-loss-scratch", "mask-loss-multitask", "mask-loss-transfer", 
               "transfer-sameness", "attention-type", "attention-color", "attention-word", "reading")
 
 
+# The setting whose seeds each row's verdict stands on (the attention rows read one network on observations).
+ROW_SETTINGS = {"mask-loss-scratch": "scratch", "mask-loss-multitask": "multitask", "mask-loss-transfer": "transfer",
+                "scratch-crossover": "scratch", "multitask-crossover": "multitask", "multitask-highest": "multitask",
+                "per-instruction": "multitask", "fig5-pattern": "multitask", "transfer": "transfer",
+                "transfer-sameness": "transfer", "reading": "multitask"}
+
+
+def design_progress(root: Path, setting: str) -> str:
+    """ "k of N pairs" where the runs' preset fixed N seeds before its runs (`config.PLANNED_SEEDS`) and only k
+    lamBERT / w/o ML pairs of `setting` are in, else "": the decisive experiment before its eight pairs."""
+    runs = seed_dirs(root, setting)
+    if not runs:
+        return ""
+    planned = PLANNED_SEEDS.get(next(iter(runs.values()))[0].read_config().get("preset"), ())
+    pairs = set(planned).intersection(*({d.seed for d in runs.get(m, [])} for m in LAMBERTS))
+    return f"{len(pairs)} of {len(planned)} pairs" if len(pairs) < len(planned) else ""
+
+
 def all_claims(root: Path, progress: bool = False) -> list[Claim]:
     """Every claim judged against the runs under `root`, in the table's order, each with its key; `progress`: a
     tqdm bar over the rows (the attention rows play 1,000 observations)."""
@@ -428,6 +436,8 @@ def all_claims(root: Path, progress: bool = False) -> list[Claim]:
         found += made if isinstance(made, list) else [made]
     for key, claim in zip(CLAIM_KEYS, found, strict=True):
         claim.key = key
+        if claim.verdict != UNTESTED and key in ROW_SETTINGS:
+            claim.interim = design_progress(Path(root), ROW_SETTINGS[key])
     return found
 
 
