@@ -322,7 +322,7 @@ def test_the_rows_of_a_design_with_fixed_pairs_are_an_interim_look_until_all_of_
         fake_run(tmp_path / "decisive", "multitask", "cnn-gru", seed, [0.4] * 100, preset="decisive")
     found = {c.key: c for c in claims.all_claims(tmp_path / "decisive")}
     planned = len(DECISIVE_SEEDS)
-    assert found["mask-loss-multitask"].verdict == FAILS and found["mask-loss-multitask"].interim == f"2 of {planned} pairs"
+    assert found["mask-loss-multitask"].verdict == FAILS and found["mask-loss-multitask"].pairs == (2, planned)
     assert found["mask-loss-multitask"].verdict_text == f"interim, 2 of {planned} pairs: {FAILS}"
     assert found["multitask-highest"].verdict_text == f"interim, 2 of {planned} pairs: {FAILS}"  # w/o ML above
     assert found["transfer"].verdict == UNTESTED and not found["transfer"].interim  # nothing judged, nothing to call
@@ -358,7 +358,7 @@ def test_claims_prints_markdown_text_or_json_and_shows_its_progress(tmp_path, ca
     assert [r["key"] for r in rows] == list(claims.CLAIM_KEYS) and "claims on" in err  # tqdm's bar on stderr
     multitask = rows[1]
     assert multitask["verdict"] == HOLDS and multitask["detectable"] is None and multitask["ours"].startswith("mean")
-    assert multitask["interim"] is None  # the small preset fixes no number of pairs
+    assert multitask["interim"] is False  # the small preset fixes no number of pairs
     assert main(["claims", "--runs", str(tmp_path), "--format", "text"]) == 0
     text = capsys.readouterr().out
     assert "The mask loss helps (multitask): lamBERT above w/o ML\n  verdict: holds\n  ours: " in text

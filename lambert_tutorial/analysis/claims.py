@@ -52,7 +52,11 @@ class Claim:
     verdict: str
     detectable: float = math.nan  # a level verdict: the smallest difference its runs could have detected
     key: str = ""  # its name in prose about verdicts: <!-- claim KEY --> (CLAIM_KEYS)
-    interim: str = ""  # "k of N pairs" where the runs' design fixed N and fewer are in: a look, not its verdict
+    pairs: tuple[int, int] = (0, 0)  # (in, planned) where the runs' design fixed its pairs (design_progress)
+
+    @property
+    def interim(self) -> bool:
+        return self.pairs[0] < self.pairs[1]
 
     @property
     def verdict_text(self) -> str:
@@ -61,7 +65,13 @@ class Claim:
         said = self.verdict
         if self.verdict == LEVEL and not math.isnan(self.detectable):
             said = f"{LEVEL} (no difference ≥ {self.detectable:.2f} detectable)"
-        return f"interim, {self.interim}: {said}" if self.interim else said
+        return as_interim(said, *self.pairs)
+
+
+def as_interim(said: str, pairs: int, planned: int) -> str:
+    """A verdict over `pairs` of the `planned` pairs a design fixed before its runs, led by "interim, k of N
+    pairs:" while fewer are in: a look at some of them is not the design's verdict."""
+    return f"interim, {pairs} of {planned} pairs: {said}" if pairs < planned else said
 
 
 @dataclass(frozen=True)
@@ -414,15 +424,14 @@ ROW_SETTINGS = {"mask-loss-scratch": "scratch", "mask-loss-multitask": "multitas
                 "transfer-sameness": "transfer", "reading": "multitask"}
 
 
-def design_progress(root: Path, setting: str) -> str:
-    """ "k of N pairs" where the runs' preset fixed N seeds before its runs (`config.PLANNED_SEEDS`) and only k
-    lamBERT / w/o ML pairs of `setting` are in, else "": the decisive experiment before its eight pairs."""
+def design_progress(root: Path, setting: str) -> tuple[int, int]:
+    """(lamBERT / w/o ML pairs of `setting` in, pairs planned) where the runs' preset fixed its seeds before its
+    runs (`config.PLANNED_SEEDS`: the decisive experiment's eight); (0, 0) where it fixed none."""
     runs = seed_dirs(root, setting)
     if not runs:
-        return ""
+        return 0, 0
     planned = PLANNED_SEEDS.get(next(iter(runs.values()))[0].read_config().get("preset"), ())
-    pairs = set(planned).intersection(*({d.seed for d in runs.get(m, [])} for m in LAMBERTS))
-    return f"{len(pairs)} of {len(planned)} pairs" if len(pairs) < len(planned) else ""
+    return len(set(planned).intersection(*({d.seed for d in runs.get(m, [])} for m in LAMBERTS))), len(planned)
 
 
 def all_claims(root: Path, progress: bool = False) -> list[Claim]:
@@ -437,7 +446,7 @@ def all_claims(root: Path, progress: bool = False) -> list[Claim]:
     for key, claim in zip(CLAIM_KEYS, found, strict=True):
         claim.key = key
         if claim.verdict != UNTESTED and key in ROW_SETTINGS:
-            claim.interim = design_progress(Path(root), ROW_SETTINGS[key])
+            claim.pairs = design_progress(Path(root), ROW_SETTINGS[key])
     return found
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from lambert_tutorial import intervals, windows
 from lambert_tutorial.agents import MODEL_NAMES, MODELS
-from lambert_tutorial.analysis.claims import LAMBERTS, mean_in
+from lambert_tutorial.analysis.claims import LAMBERTS, as_interim, mean_in
 from lambert_tutorial.analysis.curves import gap_curve, seed_dirs
 from lambert_tutorial.config import DECISIVE_SEEDS
 from lambert_tutorial.envs import task_name
@@ -107,7 +107,7 @@ class Endpoint:
             words = ("ahead", "behind") if self.unit == "return" else ("later", "earlier")
             said = (f"lamBERT {words[0] if low > 0 else words[1]} by {self.show(abs(self.mean))} "
                     f"[{self.show(low, True)}, {self.show(high, True)}]")
-        return f"interim, {len(self.seeds)} of {self.planned} pairs: {said}" if self.interim else said
+        return as_interim(said, len(self.seeds), self.planned)
 
 
 def _pairs(root: Path, setting: str, ready) -> list[int]:

@@ -173,7 +173,7 @@ def cmd_claims(args: argparse.Namespace) -> int:
     before = all_claims(args.beside, progress=True) if args.beside is not None else None
     if args.format == "json":
         as_dict = lambda c: {"key": c.key, "claim": c.claim, "ours": c.ours, "verdict": c.verdict,
-                             "verdict_text": c.verdict_text, "interim": c.interim or None, "rule": c.rule,
+                             "verdict_text": c.verdict_text, "interim": c.interim, "rule": c.rule,
                              "detectable": None if math.isnan(c.detectable) else c.detectable}
         found = {"runs": str(args.runs), "claims": [as_dict(c) for c in claims]}
         if before is not None:
