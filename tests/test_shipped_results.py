@@ -196,3 +196,13 @@ def test_the_robustness_follow_ups_table_is_what_robustness_count_collapsed_prin
     found = outcomes(REPO / root, "scratch")
     assert [len(found[m]) for m in ("lambert", "lambert-noml")] == [10, 10]  # seeds 10-19, as fixed before the runs
     assert shown == failure_table({root: found}, "collapsed")
+
+
+def test_the_decisive_pages_status_shows_what_the_decisive_command_prints_on_the_shipped_runs(monkeypatch, capsys):
+    from lambert_tutorial.cli import main
+
+    page = (REPO / "docs" / "decisive.md").read_text()
+    shown = page.split("<!-- decisive command -->\n```\n", 1)[1].split("\n```", 1)[0]
+    monkeypatch.chdir(REPO)
+    assert main(["decisive", "--runs", "results/decisive"]) == 0
+    assert shown == capsys.readouterr().out.rstrip("\n"), "docs/decisive.md, Status: run the command again"
