@@ -100,9 +100,10 @@ def samples(above: PerSeed, below: PerSeed | None, paired: bool):
     return list(above.values()), list(below.values()), False
 
 
-def show(values: PerSeed | list) -> str:
+def show(values: PerSeed | list, spec: str = ".2f") -> str:
+    """The mean over seeds with its 95% t interval ('0.66 [0.59, 0.74]'); the mean alone for one seed."""
     values = np.asarray(list(values.values()) if isinstance(values, dict) else values, dtype=float)
-    return with_interval(values.mean(), seed_interval(values)) if len(values) > 1 else f"{values.mean():.2f}"
+    return with_interval(values.mean(), seed_interval(values), spec) if len(values) > 1 else f"{values.mean():{spec}}"
 
 
 def show_difference(above: PerSeed, below: PerSeed, paired: bool) -> str:

@@ -13,7 +13,7 @@ import numpy as np
 
 from lambert_tutorial import intervals, windows
 from lambert_tutorial.agents import MODEL_NAMES, MODELS
-from lambert_tutorial.analysis.claims import LAMBERTS, as_interim, mean_in
+from lambert_tutorial.analysis.claims import LAMBERTS, as_interim, mean_in, show
 from lambert_tutorial.analysis.curves import gap_curve, seed_dirs
 from lambert_tutorial.config import DECISIVE_SEEDS
 from lambert_tutorial.envs import task_name
@@ -206,10 +206,7 @@ def reference(root: Path) -> list[str]:
     for model in (m for m in MODEL_NAMES if m in runs):
         values = [mean_in(run.path, windows.PAPER) for run in runs[model] if _past_the_window(run)]
         if values:
-            mean = float(np.mean(values))
-            shown = (intervals.with_interval(mean, intervals.seed_interval(values), ".3f") if len(values) > 1
-                     else f"{mean:.3f}")
-            rows.append(f"| {MODELS[model].label} | {len(values)} | {shown} |")
+            rows.append(f"| {MODELS[model].label} | {len(values)} | {show(values, '.3f')} |")
     return ["| model | seeds | mean return over 600–800k steps, 95% t over seeds |", "|---|---|---|", *rows] if rows else []
 
 
