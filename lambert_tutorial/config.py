@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
-from typing import get_origin, get_type_hints
+from typing import get_args, get_origin, get_type_hints
 
 from lambert_tutorial.envs import FETCH, GOTO_DOOR, GOTO_OBJECT
 
@@ -65,6 +65,9 @@ class EnvConfig:
     scratch: tuple[str, ...] = (GOTO_OBJECT,)  # "learn from scratch at the GoToObject environment"
     multitask: tuple[str, ...] = (FETCH, GOTO_DOOR)  # "multitask learning at the Fetch and GoToDoor environments"
     transfer: tuple[str, ...] = (GOTO_OBJECT,)  # GoToObject again, starting from the multitask model
+    # each episode's time limit; None: the task's own (MiniGrid: 5 x size² steps for Fetch and GoToObject, 4 x size²
+    # for GoToDoor), which the reward 1 - 0.9 t/max_steps is measured against
+    max_steps: int | None = None
 
     def of(self, setting: str) -> tuple[str, ...]:
         """The env ids of a setting."""
@@ -171,6 +174,9 @@ def quick(setting: str = "scratch", model: str = "lambert", seed: int = 0) -> Ex
     return _experiment(
         setting, model, seed, "quick", total_steps=128,
         rollout=RolloutConfig(n_envs=4, n_steps=16),  # tiny, so that every CLI path runs in the test suite
+        # an untrained agent plays every episode to its time limit (100-180 steps on these tasks): the probes and
+        # evaluations of a quick run spent most of its time there
+        envs=EnvConfig(max_steps=32),
         ppo=PPOConfig(epochs=2, minibatch_size=32),  # 2 epochs x 2 minibatches: still exercises the update loop
         # on the second update, so that the tests see the probe columns filled; an untrained agent plays to the
         # time limit, so a probe every update would take a third of a quick lamBERT run's time
@@ -264,10 +270,10 @@ def _parse_value(text: str, hint, name: str):
             if text.lower() not in ("true", "false", "1", "0"):
                 raise ValueError
             return text.lower() in ("true", "1")
-        if get_origin(hint) is tuple:
-            return tuple(int(v) for v in text.split(","))
-        if hint == (float | None):
-            return None if text.lower() == "none" else float(text)
+        if get_origin(hint) is tuple:  # comma-separated, each of the tuple's element type
+            return tuple(get_args(hint)[0](v) for v in text.split(","))
+        if hint in (float | None, int | None):
+            return None if text.lower() == "none" else get_args(hint)[0](text)
         return hint(text)
     except ValueError:
         raise ValueError(f"--set {name}={text}: not a valid {getattr(hint, '__name__', hint)}") from None

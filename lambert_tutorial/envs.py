@@ -146,12 +146,15 @@ class CounterfactualMission(gym.Wrapper):
         return {**obs, "mission": self.mission}, reward if self.rewarded else 0.0, *rest
 
 
-def make_env(env_id: str, render_mode: str | None = None, counterfactual: bool = False) -> gym.Env:
-    """One MiniGrid task by its gymnasium id, observing image + mission (a counterfactual one if asked)."""
+def make_env(env_id: str, render_mode: str | None = None, counterfactual: bool = False,
+             max_steps: int | None = None) -> gym.Env:
+    """One MiniGrid task by its gymnasium id, observing image + mission (a counterfactual one if asked);
+    `max_steps`: its episodes' time limit, None for the task's own."""
     if not env_id.startswith("MiniGrid-") or env_id not in gym.registry:
         raise ValueError(f"unknown MiniGrid environment id {env_id!r}")
+    limit = {} if max_steps is None else {"max_steps": max_steps}
     # the passive env checker only warns about API misuse, and costs time on every step
-    env = ImageAndMission(gym.make(env_id, render_mode=render_mode, disable_env_checker=True))
+    env = ImageAndMission(gym.make(env_id, render_mode=render_mode, disable_env_checker=True, **limit))
     return CounterfactualMission(env) if counterfactual else env
 
 
@@ -188,7 +191,8 @@ class TaskVectorEnv:
     all envs is (episode counter, actions since reset) per env: small, exact, and restorable on resume.
     """
 
-    def __init__(self, env_ids: Sequence[str], n_envs: int, asynchronous: bool = False, counterfactual: bool = False):
+    def __init__(self, env_ids: Sequence[str], n_envs: int, asynchronous: bool = False, counterfactual: bool = False,
+                 max_steps: int | None = None):
         self.env_ids = tuple(env_ids)
         if not self.env_ids:
             raise ValueError("need at least one environment id")
@@ -196,7 +200,8 @@ class TaskVectorEnv:
             raise ValueError(
                 f"n_envs={n_envs} must be a positive multiple of the number of tasks ({len(self.env_ids)})")
         self.task_of = np.repeat(np.arange(len(self.env_ids)), n_envs // len(self.env_ids))  # (n_envs,)
-        fns = [partial(make_env, self.env_ids[t], counterfactual=counterfactual) for t in self.task_of]
+        fns = [partial(make_env, self.env_ids[t], counterfactual=counterfactual, max_steps=max_steps)
+               for t in self.task_of]
         if asynchronous:  # without shared memory: gymnasium's shared Text buffer gave back placeholder missions
             self.envs = gym.vector.AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED, shared_memory=False)
         else:
@@ -246,12 +251,13 @@ class TaskVectorEnv:
 
 
 def make_vector_env(env_ids: Sequence[str], n_envs: int, asynchronous: bool = False,
-                    counterfactual: bool = False) -> TaskVectorEnv:
+                    counterfactual: bool = False, max_steps: int | None = None) -> TaskVectorEnv:
     """`n_envs` sub-envs, `n_envs / len(env_ids)` per task, so every step gives equal samples of each task.
 
     `counterfactual=True`: every env tells the agent of another door or object of its scene (CounterfactualMission).
+    `max_steps`: the episodes' time limit (a run's `cfg.envs.max_steps`), None for each task's own.
     """
-    return TaskVectorEnv(env_ids, n_envs, asynchronous, counterfactual)
+    return TaskVectorEnv(env_ids, n_envs, asynchronous, counterfactual, max_steps)
 
 
 class Episode(NamedTuple):

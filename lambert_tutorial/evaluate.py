@@ -39,7 +39,7 @@ def play_episodes(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, episodes: 
     name another door or object of each (envs.CounterfactualMission).
     """
     n_envs, quota = episode_plan(cfg, episodes)
-    envs = make_vector_env(cfg.env_ids, n_envs, counterfactual=counterfactual)
+    envs = make_vector_env(cfg.env_ids, n_envs, counterfactual=counterfactual, max_steps=cfg.envs.max_steps)
     collector = RolloutCollector(envs, tokenizer, agent, device)
     collector.reset(cfg.seed + EVAL_SEED_OFFSET)
     per_env: dict[int, list[Episode]] = defaultdict(list)
@@ -102,7 +102,7 @@ def health_on_a_rollout(cfg: ExperimentConfig, agent, tokenizer: Tokenizer, devi
     """The training log's health measures (health.py) on one rollout of the run's envs at the evaluation seed, and
     whether they read as a collapse. Its actions are drawn from a fork of torch's RNG seeded apart, so the same
     model always gives the same figures and the caller's streams are untouched."""
-    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs)
+    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, max_steps=cfg.envs.max_steps)
     collector = RolloutCollector(envs, tokenizer, agent, device)
     collector.reset(cfg.seed + EVAL_SEED_OFFSET)
     with torch.random.fork_rng():

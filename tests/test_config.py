@@ -7,7 +7,7 @@ import json
 import pytest
 
 from lambert_tutorial.agents import MODEL_NAMES
-from lambert_tutorial.config import TUNED, from_dict, preset_config
+from lambert_tutorial.config import TUNED, apply_override, from_dict, preset_config
 from lambert_tutorial.notebook import FIRST_SWEEP
 from lambert_tutorial.runs.directory import RunDir
 
@@ -29,6 +29,26 @@ def test_the_presets_take_each_models_tuned_lr_and_minibatch_and_the_chosen_meth
     for setting in ("multitask", "scratch", "transfer"):
         expected = {**CHOSEN, "lr": lr, "minibatch_size": minibatch_size}
         assert chosen_values(preset_config(preset, setting, model, 0)) == (expected, None, False)
+
+
+def test_only_the_quick_preset_cuts_the_tasks_time_limits():
+    assert preset_config("quick", "multitask", "lambert", 0).envs.max_steps == 32  # untrained agents play to it
+    for preset in ("small", "paper", "decisive", "starter"):
+        assert preset_config(preset, "multitask", "lambert", 0).envs.max_steps is None
+    assert from_dict({"envs": {"multitask": ["MiniGrid-Fetch-5x5-N2-v0"]}}).envs.max_steps is None  # older runs
+
+
+def test_set_reads_a_tuple_as_its_elements_type_and_none_for_an_optional_number():
+    cfg = preset_config("small", "multitask", "lambert", 0)
+    apply_override(cfg, "envs.multitask=MiniGrid-Fetch-8x8-N3-v0,MiniGrid-GoToDoor-8x8-v0")
+    apply_override(cfg, "model.cnn_gru.conv_channels=8,16,32")
+    apply_override(cfg, "envs.max_steps=50")
+    assert cfg.env_ids == ("MiniGrid-Fetch-8x8-N3-v0", "MiniGrid-GoToDoor-8x8-v0") and cfg.envs.max_steps == 50
+    assert cfg.model.cnn_gru.conv_channels == (8, 16, 32)
+    apply_override(cfg, "envs.max_steps=none")
+    assert cfg.envs.max_steps is None
+    with pytest.raises(ValueError, match="--set model.cnn_gru.conv_channels=8,wide: not a valid"):
+        apply_override(cfg, "model.cnn_gru.conv_channels=8,wide")
 
 
 def test_the_tuned_values_are_apart_from_the_quick_and_starter_presets():

@@ -132,6 +132,17 @@ def test_final_obs_is_the_last_observation_of_the_finished_episode():
     envs.close()
 
 
+def test_a_time_limit_given_truncates_every_episode_there_and_none_keeps_each_tasks_own():
+    envs = make_vector_env([FETCH, GOTO_DOOR], 4, max_steps=5)
+    envs.reset(seed=0)
+    left = np.array([0, 0, 0, 0])  # turning in place never reaches a target
+    truncated = [envs.step(left).truncated.tolist() for _ in range(5)]
+    assert truncated == [[False] * 4] * 4 + [[True] * 4] and envs.episodes == [1] * 4  # reset after step 5
+    envs.close()
+    assert make_env(FETCH, max_steps=5).unwrapped.max_steps == 5
+    assert make_env(FETCH).unwrapped.max_steps == 125 and make_env(GOTO_DOOR).unwrapped.max_steps == 100  # MiniGrid's
+
+
 def test_episode_tracker_reports_each_finished_episode_with_its_task():
     tracker = EpisodeTracker(n_envs=2)
     task_of = np.array([0, 1])

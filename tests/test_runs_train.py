@@ -297,6 +297,8 @@ def test_a_resume_under_another_torch_version_says_it_is_not_bit_identical(finis
     (TRAIN + ["--set", "ppo.lr"], "expected section.field=value"),
     (TRAIN + ["--set", "ppo.grad_clip=both"], "unknown ppo.grad_clip 'both'; choose joint, ppo"),
     (TRAIN + ["--set", "probe.every=-1"], "probe.every must be 0 or more, got -1"),
+    (TRAIN + ["--set", "envs.max_steps=0"], "envs.max_steps must be 1 or more (or none, each task's own), got 0"),
+    (TRAIN + ["--set", "envs.max_steps=soon"], "--set envs.max_steps=soon: not a valid"),
     (TRAIN + ["--set", "grounding.recovery_observations=0"],
      "grounding.recovery_observations must be 1 or more, got 0"),
     pytest.param(TRAIN + ["--device", "cuda"], "device 'cuda' requested but torch sees no CUDA GPU",

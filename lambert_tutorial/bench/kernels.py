@@ -80,7 +80,8 @@ def bench_lambert_kernels(cfg: ExperimentConfig, repeats: int, device) -> dict[s
     tokenizer = Tokenizer()
     agent = make_agent(cfg.model, tokenizer).to(device)
     update = PPOUpdate(agent, tokenizer, MODELS["lambert"].variant, cfg.ppo, cfg.mask, torch.Generator().manual_seed(0))
-    collector = RolloutCollector(make_vector_env(cfg.env_ids, cfg.rollout.n_envs), tokenizer, agent, device)
+    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, max_steps=cfg.envs.max_steps)
+    collector = RolloutCollector(envs, tokenizer, agent, device)
     collector.reset(cfg.seed)
     rollout, _ = collector.collect(cfg.rollout.n_steps)  # real token sequences to time on
     collector.envs.close()

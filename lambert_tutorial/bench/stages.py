@@ -29,7 +29,7 @@ def bench_vector_env(cfg: ExperimentConfig, repeats: int, steps: int = 100) -> d
     rng = np.random.default_rng(0)
     result = {}
     for name, processes in (("in_process", False), ("subprocesses", True)):
-        envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, processes)
+        envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, processes, max_steps=cfg.envs.max_steps)
         envs.reset(cfg.seed)
 
         def run():
@@ -109,7 +109,7 @@ def bench_subnormals(run: Path | None, repeats: int, batch: int = 256) -> dict |
     if run is None:
         return "skipped: give --subnormals-run RUN, a trained run (an untrained network makes almost none)"
     cfg, agent, tokenizer = RunDir(run).load_agent()
-    envs = make_vector_env(cfg.env_ids, batch)
+    envs = make_vector_env(cfg.env_ids, batch, max_steps=cfg.envs.max_steps)
     obs, rng = envs.reset(seed=cfg.seed), np.random.default_rng(0)
     for _ in range(3):  # a few random steps, so that the views are not all first views
         obs = envs.step(rng.integers(0, N_ACTIONS, batch)).obs

@@ -109,6 +109,8 @@ def check_config(cfg: ExperimentConfig, tokenizer: Tokenizer) -> None:
                         ("grounding.attention_observations", cfg.grounding.attention_observations)):
         if value < 1:
             raise ValueError(f"{name} must be 1 or more, got {value}")
+    if cfg.envs.max_steps is not None and cfg.envs.max_steps < 1:
+        raise ValueError(f"envs.max_steps must be 1 or more (or none, each task's own), got {cfg.envs.max_steps}")
     resolve_precision(cfg.precision, torch.device("cpu"), spec_of(cfg.model.name).has_attention)
     for env_id in cfg.env_ids:
         for mission in env_missions(env_id):
@@ -205,7 +207,8 @@ def build(cfg: ExperimentConfig, run: RunDir, tokenizer: Tokenizer, device: torc
     agent = make_agent(cfg.model, tokenizer).to(device)
     precision = resolve_precision(cfg.precision, device, spec_of(cfg.model.name).has_attention)
     update = PPOUpdate(agent, tokenizer, MODELS[cfg.model.name].variant, cfg.ppo, cfg.mask, generator, precision)
-    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, use_env_processes(cfg.rollout.env_processes))
+    envs = make_vector_env(cfg.env_ids, cfg.rollout.n_envs, use_env_processes(cfg.rollout.env_processes),
+                           max_steps=cfg.envs.max_steps)
     collector = RolloutCollector(envs, tokenizer, agent, device, precision)
     return Training(cfg, run, tokenizer, device, agent, update, collector, RunLog(run.log_file, log_columns(cfg)))
 
