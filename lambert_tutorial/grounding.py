@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from minigrid.core.constants import COLOR_NAMES, COLOR_TO_IDX, OBJECT_TO_IDX
 
+from lambert_tutorial.agents import cls_only
 from lambert_tutorial.envs import N_ACTIONS, make_vector_env
 from lambert_tutorial.tokenizer import N_VISION, TokenBatch, Tokenizer
 
@@ -150,7 +151,9 @@ def attention_peaks(agent, tokenizer: Tokenizer, env_ids: tuple[str, ...], layer
     images, missions = random_walk(env_ids, n_obs, seed)
     tokens = tokenizer.encode(images, missions)
     with torch.no_grad():
-        row = agent(tokens.to(_device(agent)), need_weights=True).attentions[layer][:, :, 0].cpu()  # (B, heads, L)
+        tokens_there = tokens.to(_device(agent))  # the last layer computes only [CLS]'s row: a third less work, and
+        # the layers before it exactly as in full
+        row = agent(tokens_there, need_weights=True, read_out=cls_only(tokens_there)).attentions[layer][:, :, 0].cpu()
     n_cells = N_VISION // 2
     types = tokens.input_ids[:, 1:1 + n_cells] - tokenizer.type_offset  # (B, 49) MiniGrid indices, token order
     colors = tokens.input_ids[:, 1 + n_cells:1 + N_VISION] - tokenizer.color_offset  # color:none -> no real color
