@@ -92,7 +92,7 @@ def test_in_a_browser_every_page_loads_with_its_images_and_no_link_answers_404(s
         pytest.skip("needs Debian's chromium (apt-get install chromium) and playwright")
     from playwright.sync_api import sync_playwright
 
-    failed, blank = [], []
+    failed, blank, checked = [], [], set()
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, timeout=60_000)
         try:
@@ -107,7 +107,8 @@ def test_in_a_browser_every_page_loads_with_its_images_and_no_link_answers_404(s
                 blank += [f"{html.name}: {src}" for src in page.eval_on_selector_all(
                     "img", "imgs => imgs.filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)")]
                 links = page.eval_on_selector_all("a[href]", "as => as.map(a => a.href)")
-                for link in {u.split("#")[0] for u in links if u.startswith(served)}:
+                for link in {u.split("#")[0] for u in links if u.startswith(served)} - checked:  # the nav: once
+                    checked.add(link)
                     if page.request.get(link).status >= 400:
                         failed.append(link)
             page.goto(served + "search.html?q=mask", wait_until="load")
