@@ -58,6 +58,18 @@ def test_final_weights_only_ships_each_finished_run_and_it_still_serves_transfer
     assert all(torch.equal(v, RunDir(runs[0]).final_state()["agent"][k]) for k, v in agent.state_dict().items())
 
 
+def test_a_sweep_given_again_over_runs_kept_by_their_logs_alone_finds_them_complete(tmp_path):
+    options = JobOptions(episodes=0, weights_only=True)  # as the decisive experiment's loop runs each pair
+    runs = sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), settings=("multitask", "transfer"),
+                 progress=False, options=options)
+    for run in runs:  # its pair done: the networks are removed, the logs stay
+        (run / "weights.pt").unlink()
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    again = sweep("quick", tmp_path, seeds=(0,), models=("cnn-gru",), settings=("multitask", "transfer"),
+                  progress=False, options=options)
+    assert again == runs and {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+
+
 def test_an_unfinished_run_does_not_drop_its_checkpoint(tmp_path):
     cfg = quick("scratch", "cnn-gru")
     run = train(cfg, tmp_path, progress=False)

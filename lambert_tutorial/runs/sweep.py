@@ -87,10 +87,13 @@ def run_job(job: Job, preset: str, out: Path, options: JobOptions = JobOptions()
     cfg = job_config(preset, job, options.overrides, options.device)
     run = train(cfg, out, progress=progress, on_update=on_update, tensorboard=options.tensorboard,
                 command=options.command and f"{options.command}  (its run {job})")
-    if options.episodes and not RunDir(run).per_mission_file.exists():
+    kept = RunDir(run)
+    if not (kept.checkpoint.exists() or kept.weights.exists()):  # shipped by its log alone: no network to evaluate
+        return run
+    if options.episodes and not kept.per_mission_file.exists():
         evaluate(run, options.episodes, options.device)
     if options.weights_only:
-        RunDir(run).keep_final_weights()
+        kept.keep_final_weights()
     return run
 
 
